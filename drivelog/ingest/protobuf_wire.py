@@ -22,7 +22,7 @@ class WireImage(NamedTuple):
     data: memoryview
 
 
-def _varint(buf: bytes, i: int) -> tuple[int, int]:
+def _varint(buf: bytes | memoryview, i: int) -> tuple[int, int]:
     result = 0
     shift = 0
     while True:
@@ -36,7 +36,7 @@ def _varint(buf: bytes, i: int) -> tuple[int, int]:
             raise WireFormatError("varint longer than 10 bytes")
 
 
-def _stamp(buf: bytes, i: int, end: int) -> int:
+def _stamp(buf: bytes | memoryview, i: int, end: int) -> int:
     seconds = nanos = 0
     while i < end:
         tag = buf[i]
@@ -50,7 +50,7 @@ def _stamp(buf: bytes, i: int, end: int) -> int:
     return seconds * 1_000_000_000 + nanos
 
 
-def read_compressed_image(buf: bytes) -> WireImage:
+def read_compressed_image(buf: bytes | memoryview) -> WireImage:
     """(timestamp ns, format, data view) of a serialised foxglove.CompressedImage."""
     view = memoryview(buf)
     n = len(buf)

@@ -45,7 +45,7 @@ class _Cdr:
 
     __slots__ = ("buf", "pos", "stamp", "u32")
 
-    def __init__(self, raw: bytes) -> None:
+    def __init__(self, raw: bytes | memoryview) -> None:
         if len(raw) < 4:
             raise MessageLayoutError("message shorter than its CDR header")
         kind = raw[1]
@@ -99,7 +99,7 @@ class _Cdr:
 class _Ros1:
     __slots__ = ("buf", "pos")
 
-    def __init__(self, raw: bytes) -> None:
+    def __init__(self, raw: bytes | memoryview) -> None:
         self.buf = memoryview(raw)
         self.pos = 0
 
@@ -132,11 +132,11 @@ class _Ros1:
         return int(sec) * 1_000_000_000 + int(nsec)
 
 
-def _cursor(raw: bytes, *, ros1: bool) -> _Cdr | _Ros1:
+def _cursor(raw: bytes | memoryview, *, ros1: bool) -> _Cdr | _Ros1:
     return _Ros1(raw) if ros1 else _Cdr(raw)
 
 
-def _cdr_le_compressed_image(raw: bytes) -> CompressedFrame | None:
+def _cdr_le_compressed_image(raw: bytes | memoryview) -> CompressedFrame | None:
     """The common case (little-endian CDR) without the cursor's method calls; None when the
     layout does not check out (the general reader then says what is wrong)."""
     n = len(raw)
@@ -153,7 +153,7 @@ def _cdr_le_compressed_image(raw: bytes) -> CompressedFrame | None:
     at += -at & 3
     if at + 4 > n or not format_length:
         return None
-    image_format = raw[start : start + format_length - 1].decode("utf-8", "replace")
+    image_format = str(raw[start : start + format_length - 1], "utf-8", "replace")
     (size,) = _U32_LE.unpack_from(raw, at)
     if at + 4 + size > n:
         return None
@@ -161,7 +161,7 @@ def _cdr_le_compressed_image(raw: bytes) -> CompressedFrame | None:
     return CompressedFrame(sec * 1_000_000_000 + nanosec, image_format, data)
 
 
-def read_compressed_image(raw: bytes, *, ros1: bool = False) -> CompressedFrame:
+def read_compressed_image(raw: bytes | memoryview, *, ros1: bool = False) -> CompressedFrame:
     """``sensor_msgs/CompressedImage``: (header stamp ns, format, data)."""
     if not ros1 and len(raw) > 1 and raw[1] == 1:
         fast = _cdr_le_compressed_image(raw)
@@ -177,7 +177,7 @@ def read_compressed_image(raw: bytes, *, ros1: bool = False) -> CompressedFrame:
     return CompressedFrame(stamp, image_format, data)
 
 
-def read_raw_image(raw: bytes, *, ros1: bool = False) -> tuple[int, RawPixels]:
+def read_raw_image(raw: bytes | memoryview, *, ros1: bool = False) -> tuple[int, RawPixels]:
     """``sensor_msgs/Image``: (header stamp ns, pixels)."""
     try:
         cur = _cursor(raw, ros1=ros1)

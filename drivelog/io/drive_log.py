@@ -6,8 +6,9 @@ import dataclasses
 import functools
 import json
 from dataclasses import dataclass
+from math import isfinite
 from pathlib import Path
-from typing import IO, TYPE_CHECKING, Any, Self
+from typing import IO, TYPE_CHECKING, Any, Final, Self
 
 import numpy as np
 
@@ -40,16 +41,10 @@ if TYPE_CHECKING:
 LIBRARY = f"drivelog/{__version__}"
 
 
-def _compression(name: str) -> Any:
-    from mcap.writer import CompressionType
-
+def _compression(name: str) -> str:
     if name not in CHUNK_COMPRESSIONS:
         raise DriveLogError(f"unknown chunk compression {name!r}; use one of {CHUNK_COMPRESSIONS}")
-    return {
-        "none": CompressionType.NONE,
-        "lz4": CompressionType.LZ4,
-        "zstd": CompressionType.ZSTD,
-    }[name]
+    return name
 
 
 def _timestamp(message: Any, time_ns: int) -> None:
@@ -80,26 +75,61 @@ def _stamp_seconds(seconds: int) -> bytes:
     return b"\x08" + _varint(seconds) if seconds else b""
 
 
+def _compressed_image_head(time_ns: int, size: int) -> bytes:
+    """A serialised ``foxglove.CompressedImage`` up to its data: the timestamp field and the
+    data field's tag and length."""
+    seconds, nanos = divmod(time_ns, 1_000_000_000)
+    stamp = _stamp_seconds(seconds) + (b"\x10" + _varint(nanos) if nanos else b"")
+    head = b"\x0a" + _varint(len(stamp)) + stamp
+    return head + b"\x12" + _varint(size) if size else head
+
+
 def compressed_image_bytes(
     time_ns: int, frame_id: str, data: bytes | memoryview, image_format: str
 ) -> bytes:
     """A serialised ``foxglove.CompressedImage``, byte for byte what protobuf's
     ``SerializeToString`` gives (fields in number order, proto3 defaults omitted; a test checks
-    it), built with one copy of ``data``: a protobuf message copies the payload in and again out,
-    which cost a third of ingest's time on 60 kB JPEGs."""
-    seconds, nanos = divmod(time_ns, 1_000_000_000)
-    stamp = _stamp_seconds(seconds) + (b"\x10" + _varint(nanos) if nanos else b"")
-    size = len(data)
+    it). `DriveLogWriter` writes the same bytes in three parts (head, data, trailer), so the
+    payload is copied once, straight into the chunk: a protobuf message copies it in and again
+    out, which cost a third of ingest's time on 60 kB JPEGs."""
     return b"".join(
         (
-            b"\x0a",
-            _varint(len(stamp)),
-            stamp,
-            b"\x12" + _varint(size) if size else b"",
+            _compressed_image_head(time_ns, len(data)),
             data,
             _image_trailer(image_format, frame_id),
         )
     )
+
+
+def control_json_bytes(
+    frame_index: int,
+    steering_raw: float,
+    steering_norm: float,
+    throttle: float,
+    control_time_ns: int,
+) -> bytes:
+    """``Control(...).to_json_bytes()`` for these values, formatted directly (a test checks the
+    two agree): the JSON encoder costs a few microseconds a frame more."""
+    if isfinite(steering_raw) and isfinite(steering_norm) and isfinite(throttle):
+        return _CONTROL_JSON % (
+            int(frame_index),
+            float(steering_raw),
+            float(steering_norm),
+            float(throttle),
+            int(control_time_ns),
+        )
+    return Control(
+        frame_index=int(frame_index),
+        steering_raw=float(steering_raw),
+        steering_norm=float(steering_norm),
+        throttle=float(throttle),
+        control_time_ns=int(control_time_ns),
+    ).to_json_bytes()
+
+
+_CONTROL_JSON: Final = (
+    b'{"frame_index":%d,"steering_raw":%r,"steering_norm":%r,"throttle":%r,"control_time_ns":%d}'
+)
 
 
 @dataclass(frozen=True, slots=True)
@@ -128,8 +158,9 @@ class DriveLogWriter:
     ) -> None:
         from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
         from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
-        from mcap.writer import Writer
         from mcap_protobuf.schema import build_file_descriptor_set
+
+        from drivelog.io.mcap_stream import ChunkedWriter
 
         if not cameras:
             raise DriveLogError(f"{path}: a drive log needs at least one camera")
@@ -139,7 +170,8 @@ class DriveLogWriter:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._tmp = partial_path(self.path)
         self._stream: IO[bytes] = self._tmp.open("wb")
-        self._writer = Writer(
+        # the mcap Writer's bytes, with one copy of each image (`ChunkedWriter`)
+        self._writer = ChunkedWriter(
             self._stream, chunk_size=chunk_size_bytes, compression=_compression(compression)
         )
         self._writer.start(profile=MCAP_PROFILE, library=LIBRARY)
@@ -220,22 +252,29 @@ class DriveLogWriter:
         if self.first_time_ns is None:
             self.first_time_ns = log_time_ns
             self._write_calibrations(log_time_ns)
-        add = self._writer.add_message
+        add = self._writer.add_message_parts
         for channel, frame_id, image in zip(
             self._image_channels, self._frame_ids, images, strict=True
         ):
-            # Not a reused protobuf message: upb never frees a message's arena on Clear(), so
-            # reusing one grew memory by one image per frame (and cost ~100 us a set).
+            # Not a protobuf message: upb never frees a message's arena on Clear(), so reusing
+            # one grew memory by one image per frame (and cost ~100 us a set); the bytes equal
+            # `compressed_image_bytes`.
             t = image.capture_time_ns
-            add(channel, t, compressed_image_bytes(t, frame_id, image.data, image.format), t, index)
-        control = Control(
-            frame_index=index,
-            steering_raw=float(steering_raw),
-            steering_norm=float(steering_norm),
-            throttle=float(throttle),
-            control_time_ns=int(log_time_ns if control_time_ns is None else control_time_ns),
+            data = image.data
+            parts = (
+                _compressed_image_head(t, len(data)),
+                data,
+                _image_trailer(image.format, frame_id),
+            )
+            add(channel, t, t, index, parts)
+        control = control_json_bytes(
+            index,
+            steering_raw,
+            steering_norm,
+            throttle,
+            log_time_ns if control_time_ns is None else control_time_ns,
         )
-        add(self._control_channel, log_time_ns, control.to_json_bytes(), log_time_ns, index)
+        add(self._control_channel, log_time_ns, log_time_ns, index, (control,))
         self.frame_count += 1
         self.last_time_ns = log_time_ns
         return index
@@ -253,7 +292,7 @@ class DriveLogWriter:
             drivelog_version=meta.drivelog_version or __version__,
         )
         self._writer.add_metadata(METADATA_NAME, meta.to_record())
-        self._writer.finish()  # type: ignore[no-untyped-call]
+        self._writer.finish()
         self._stream.close()
         self._done = True
         self._tmp.replace(self.path)

@@ -9,7 +9,9 @@ time order chunk by chunk already: `iter_chunked` reads them that way.
 
 from __future__ import annotations
 
-from typing import IO, TYPE_CHECKING, Any
+import struct
+import zlib
+from typing import IO, TYPE_CHECKING, Any, Final
 
 if TYPE_CHECKING:
     from collections.abc import Collection, Iterator
@@ -34,17 +36,23 @@ def iter_chunked(
     start_ns: int | None = None,
     stop_ns: int | None = None,
     validate_crcs: bool = False,
+    views: bool = False,
 ) -> Iterator[tuple[Any, Any]]:
     """(channel, message) for every message of ``topics`` (all when None) with log time in
     ``[start_ns, stop_ns)``, chunk by chunk in file order, messages of a chunk in the order they
     were written.
 
     Chunks holding none of the topics (by their message indexes) or none of the time range are
-    not read. ``summary`` is the file's summary (``SeekingReader.get_summary()``).
+    not read. ``summary`` is the file's summary (``SeekingReader.get_summary()``). Messages are
+    ``mcap.records.Message``; with ``views`` their ``data`` is a memoryview into the chunk (no
+    copy; it keeps the chunk alive while held), else bytes.
+
+    Each chunk is read with one call and its records are walked with ``struct`` in place (the
+    mcap library reads every field of every record through a stream object, and copies each
+    payload). A chunk that does not parse raises `mcap.exceptions.McapError` (``EndOfFile`` when
+    the file ends inside it).
     """
-    from mcap.data_stream import ReadDataStream
-    from mcap.records import Chunk, Message
-    from mcap.stream_reader import breakup_chunk
+    from mcap.records import Message
 
     channels = summary.channels
     wanted = None if topics is None else {cid for cid, ch in channels.items() if ch.topic in topics}
@@ -56,15 +64,403 @@ def iter_chunked(
             continue
         if stop_ns is not None and index.message_start_time >= stop_ns:
             continue
-        stream.seek(index.chunk_start_offset + 1 + 8)  # skip the record's opcode and length
-        chunk = Chunk.read(ReadDataStream(stream))
-        for record in breakup_chunk(chunk, validate_crc=validate_crcs):
-            if not isinstance(record, Message):
-                continue
-            if wanted is not None and record.channel_id not in wanted:
-                continue
-            if (start_ns is not None and record.log_time < start_ns) or (
-                stop_ns is not None and record.log_time >= stop_ns
-            ):
-                continue
-            yield channels[record.channel_id], record
+        data = read_chunk_records(stream, index, validate_crc=validate_crcs)
+        view = memoryview(data)
+        unpack = _MESSAGE_HEAD.unpack_from
+        unpack_head = _RECORD_HEAD.unpack_from
+        n = len(data)
+        at = 0
+        while at < n:
+            if at + 9 > n:
+                raise _chunk_error(index, "a record header runs past the chunk's end")
+            if data[at] == _OP_MESSAGE:
+                if at + _MESSAGE_HEAD_BYTES > n:
+                    raise _chunk_error(index, "a message record runs past the chunk's end")
+                _op, length, channel_id, sequence, log_time, publish_time = unpack(data, at)
+                end = at + 9 + length
+                if length < 22 or end > n:
+                    raise _chunk_error(index, "a message record runs past the chunk's end")
+                if (
+                    (wanted is None or channel_id in wanted)
+                    and (start_ns is None or log_time >= start_ns)
+                    and (stop_ns is None or log_time < stop_ns)
+                ):
+                    payload = view[at + _MESSAGE_HEAD_BYTES : end]
+                    yield (
+                        channels[channel_id],
+                        Message(
+                            channel_id=channel_id,
+                            log_time=log_time,
+                            data=payload if views else bytes(payload),  # type: ignore[arg-type]
+                            publish_time=publish_time,
+                            sequence=sequence,
+                        ),
+                    )
+            else:
+                _op, length = unpack_head(data, at)
+                end = at + 9 + length
+                if end > n:
+                    raise _chunk_error(index, "a record runs past the chunk's end")
+            at = end
+
+
+def _chunk_error(index: Any, what: str) -> Exception:
+    from mcap.exceptions import McapError
+
+    return McapError(f"the chunk at byte {index.chunk_start_offset} is corrupt: {what}")
+
+
+def read_chunk_records(
+    stream: IO[bytes], index: Any, *, validate_crc: bool = False
+) -> bytes | memoryview:
+    """The records of the chunk that ``index`` (a ``ChunkIndex``) points at, decompressed: one
+    read of the whole chunk record; no copy for an uncompressed chunk beyond that read."""
+    from mcap.exceptions import EndOfFile, McapError, UnsupportedCompressionError
+
+    stream.seek(index.chunk_start_offset)
+    record = stream.read(index.chunk_length)
+    if len(record) < index.chunk_length:
+        raise EndOfFile(f"the file ends inside the chunk at byte {index.chunk_start_offset}")
+    if len(record) < _CHUNK_HEAD.size + 4 or record[0] != _OP_CHUNK:
+        raise _chunk_error(index, "no chunk record at its index's offset")
+    _op, _length, _start, _end, size, crc = _CHUNK_HEAD.unpack_from(record, 0)
+    at = _CHUNK_HEAD.size
+    (name_length,) = struct.unpack_from("<I", record, at)
+    at += 4
+    if at + name_length + 8 > len(record):
+        raise _chunk_error(index, "its compression name runs past its end")
+    try:
+        compression = str(record[at : at + name_length], "utf-8")
+    except UnicodeDecodeError as err:
+        raise _chunk_error(index, "its compression name is not UTF-8") from err
+    at += name_length
+    (data_length,) = struct.unpack_from("<Q", record, at)
+    at += 8
+    if at + data_length > len(record):
+        raise _chunk_error(index, "its data runs past its end")
+    data: bytes | memoryview = memoryview(record)[at : at + data_length]
+    if compression == "":
+        pass
+    elif compression == "zstd":
+        import zstandard
+
+        try:
+            data = zstandard.decompress(data, max_output_size=size)
+        except zstandard.ZstdError as err:
+            raise _chunk_error(index, f"zstd: {err}") from err
+    elif compression == "lz4":
+        import lz4.frame  # type: ignore[import-untyped]
+
+        try:
+            data = lz4.frame.decompress(data)
+        except RuntimeError as err:
+            raise _chunk_error(index, f"lz4: {err}") from err
+    else:
+        raise UnsupportedCompressionError(compression)
+    if len(data) != size:
+        raise _chunk_error(index, f"{len(data)} bytes decompressed, {size} expected")
+    if validate_crc and crc != 0 and zlib.crc32(data) != crc:
+        raise McapError(f"the chunk at byte {index.chunk_start_offset} fails its CRC")
+    return data
+
+
+_MESSAGE_HEAD: Final = struct.Struct("<BQHIQQ")  # opcode, length, channel, sequence, log, publish
+_MESSAGE_HEAD_BYTES: Final = _MESSAGE_HEAD.size  # 31
+_RECORD_HEAD: Final = struct.Struct("<BQ")  # opcode, length
+_CHUNK_HEAD: Final = struct.Struct("<BQQQQI")  # opcode, length, start, end, size, crc
+_OP_MESSAGE: Final = 0x05
+_OP_CHUNK: Final = 0x06
+_OP_MESSAGE_INDEX: Final = 0x07
+_COMPRESSION_NAMES: Final = {"none": "", "lz4": "lz4", "zstd": "zstd"}
+
+
+class ChunkedWriter:
+    """An MCAP writer whose files equal the mcap ``Writer``'s byte for byte (its defaults: chunked,
+    every index, schemas and channels repeated in the summary, statistics, summary offsets, CRCs;
+    a test checks the identity), made for streams of large messages.
+
+    The mcap ``Writer`` builds each message as a record object, writes it into a ``BytesIO``, then
+    copies the chunk out of it, into a record and out again before the file sees it: four copies
+    of every payload and half a dozen Python calls per message. This writer appends each message's
+    31-byte record header and its payload (given in parts, so a caller never joins them) into one
+    chunk buffer that it reuses, and hands that buffer to the stream as it is: one copy.
+    Everything written once per file (header, schemas, channels, metadata, summary) goes through
+    the mcap library's own record classes.
+    """
+
+    def __init__(self, stream: IO[bytes], *, chunk_size: int, compression: str = "none") -> None:
+        if compression not in _COMPRESSION_NAMES:
+            raise ValueError(f"unknown chunk compression {compression!r}")
+        self._stream = stream
+        self._chunk_size = chunk_size
+        self._compression = compression
+        self._buffer = bytearray(chunk_size + (1 << 20))
+        self._used = 0  # bytes of the chunk in progress
+        self._messages = 0  # messages in the chunk in progress
+        self._index: dict[int, list[int]] = {}  # channel -> [log time, offset, ...] in the chunk
+        self._schemas: dict[int, Any] = {}
+        self._channels: dict[int, Any] = {}
+        self._channel_counts: dict[int, int] = {}
+        self._chunk_indexes: list[Any] = []
+        self._metadata_indexes: list[Any] = []
+        self._message_count = 0
+        self._start_time = 0
+        self._end_time = 0
+        self._metadata_count = 0
+
+    # -- records written once per file --------------------------------------------------------
+
+    def _record(self, record: Any) -> bytes:
+        from mcap.data_stream import RecordBuilder
+
+        builder = RecordBuilder()
+        record.write(builder)
+        data: bytes = builder.end()  # type: ignore[no-untyped-call]
+        return data
+
+    def _append(self, data: bytes | bytearray | memoryview) -> int:
+        """Append bytes to the chunk in progress; returns where they start."""
+        at = self._used
+        end = at + len(data)
+        if end > len(self._buffer):
+            self._buffer.extend(bytes(end - len(self._buffer) + (1 << 20)))
+        self._buffer[at:end] = data
+        self._used = end
+        return at
+
+    def start(self, *, profile: str = "", library: str = "") -> None:
+        from mcap.records import Header
+        from mcap.writer import MCAP0_MAGIC
+
+        self._stream.write(MCAP0_MAGIC)
+        self._stream.write(self._record(Header(profile, library)))
+
+    def register_schema(self, name: str, encoding: str, data: bytes) -> int:
+        from mcap.records import Schema
+
+        schema_id = len(self._schemas) + 1
+        schema = Schema(id=schema_id, data=data, encoding=encoding, name=name)
+        self._schemas[schema_id] = schema
+        self._append(self._record(schema))
+        self._maybe_finish_chunk()
+        return schema_id
+
+    def register_channel(
+        self,
+        topic: str,
+        message_encoding: str,
+        schema_id: int,
+        metadata: dict[str, str] | None = None,
+    ) -> int:
+        from mcap.records import Channel
+
+        channel_id = len(self._channels) + 1
+        channel = Channel(
+            id=channel_id,
+            topic=topic,
+            message_encoding=message_encoding,
+            schema_id=schema_id,
+            metadata=dict(metadata or {}),
+        )
+        self._channels[channel_id] = channel
+        self._append(self._record(channel))
+        self._maybe_finish_chunk()
+        return channel_id
+
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        """A metadata record, written at once (between chunks, as the mcap ``Writer`` does)."""
+        from mcap.records import Metadata, MetadataIndex
+
+        offset = self._stream.tell()
+        record = self._record(Metadata(name=name, metadata=data))
+        self._metadata_count += 1
+        self._stream.write(record)
+        self._metadata_indexes.append(MetadataIndex(offset=offset, length=len(record), name=name))
+
+    # -- messages -----------------------------------------------------------------------------
+
+    def add_message(
+        self,
+        channel_id: int,
+        log_time: int,
+        data: bytes | bytearray | memoryview,
+        publish_time: int,
+        sequence: int = 0,
+    ) -> None:
+        """One message (the mcap ``Writer.add_message`` signature)."""
+        self.add_message_parts(channel_id, log_time, publish_time, sequence, (data,))
+
+    def add_message_parts(
+        self,
+        channel_id: int,
+        log_time: int,
+        publish_time: int,
+        sequence: int,
+        parts: tuple[bytes | bytearray | memoryview, ...],
+    ) -> None:
+        """One message whose data is the concatenation of ``parts`` (copied once, never joined)."""
+        size = 0
+        for part in parts:
+            size += len(part)
+        at = self._used
+        end = at + _MESSAGE_HEAD_BYTES + size
+        buffer = self._buffer
+        if end > len(buffer):
+            buffer.extend(bytes(end - len(buffer) + (1 << 20)))
+        _MESSAGE_HEAD.pack_into(
+            buffer, at, _OP_MESSAGE, 22 + size, channel_id, sequence, log_time, publish_time
+        )
+        i = at + _MESSAGE_HEAD_BYTES
+        for part in parts:
+            j = i + len(part)
+            buffer[i:j] = part
+            i = j
+        self._used = end
+        entries = self._index.get(channel_id)
+        if entries is None:
+            self._index[channel_id] = [log_time, at]
+        else:
+            entries.append(log_time)
+            entries.append(at)
+        self._messages += 1
+        if end > self._chunk_size:
+            self._finish_chunk()
+
+    def _maybe_finish_chunk(self) -> None:
+        if self._used > self._chunk_size:
+            self._finish_chunk()
+
+    def _finish_chunk(self) -> None:
+        """Write the chunk in progress, its message indexes, and remember its chunk index."""
+        from mcap.records import ChunkIndex
+
+        if self._messages == 0:  # (schemas and channels wait for the first message)
+            return
+        stream = self._stream
+        index = self._index
+        times = [t for entries in index.values() for t in entries[::2]]
+        start, end = min(times), max(*times, 0)
+        for channel_id, entries in index.items():
+            self._channel_counts[channel_id] = (
+                self._channel_counts.get(channel_id, 0) + len(entries) // 2
+            )
+        self._start_time = start if self._message_count == 0 else min(self._start_time, start)
+        self._end_time = max(self._end_time, end)
+        self._message_count += self._messages
+        size = self._used
+        compression = _COMPRESSION_NAMES[self._compression]
+        with memoryview(self._buffer)[:size] as view:
+            crc = zlib.crc32(view)
+            data: bytes | memoryview = view
+            if self._compression == "lz4":
+                import lz4.frame
+
+                data = lz4.frame.compress(view)
+            elif self._compression == "zstd":
+                import zstandard
+
+                data = zstandard.compress(view)
+            name = compression.encode()
+            body = 8 + 8 + 8 + 4 + 4 + len(name) + 8 + len(data)
+            offset = stream.tell()
+            stream.write(
+                _CHUNK_HEAD.pack(_OP_CHUNK, body, start, end, size, crc)
+                + struct.pack("<I", len(name))
+                + name
+                + struct.pack("<Q", len(data))
+            )
+            stream.write(data)
+            compressed_size = len(data)
+            del data
+        index_start = stream.tell()
+        offsets: dict[int, int] = {}
+        records = []
+        at = 0
+        for channel_id, entries in index.items():
+            offsets[channel_id] = index_start + at
+            n = len(entries)
+            record = struct.pack(
+                f"<BQHI{n}Q", _OP_MESSAGE_INDEX, 6 + 8 * n, channel_id, 8 * n, *entries
+            )
+            records.append(record)
+            at += len(record)
+        stream.write(b"".join(records))
+        self._chunk_indexes.append(
+            ChunkIndex(
+                message_start_time=start,
+                message_end_time=end,
+                chunk_start_offset=offset,
+                chunk_length=9 + body,
+                message_index_offsets=offsets,
+                message_index_length=at,
+                compression=compression,
+                compressed_size=compressed_size,
+                uncompressed_size=size,
+            )
+        )
+        self._used = 0
+        self._messages = 0
+        self._index = {}
+
+    # -- the end ------------------------------------------------------------------------------
+
+    def finish(self) -> None:
+        """Write the last chunk, the data end and the summary (the stream stays open)."""
+        from mcap.data_stream import RecordBuilder
+        from mcap.opcode import Opcode
+        from mcap.records import DataEnd, Footer, Statistics, SummaryOffset
+        from mcap.writer import MCAP0_MAGIC
+
+        self._finish_chunk()
+        stream = self._stream
+        stream.write(self._record(DataEnd(0)))
+        summary_start = stream.tell()
+        builder = RecordBuilder()
+        groups: list[Any] = []
+
+        def group(opcode: int, records: Any) -> None:
+            first = builder.count
+            for record in records:
+                record.write(builder)
+            groups.append(
+                SummaryOffset(
+                    group_opcode=opcode,
+                    group_start=summary_start + first,
+                    group_length=builder.count - first,
+                )
+            )
+
+        statistics = Statistics(
+            attachment_count=0,
+            channel_count=len(self._channels),
+            channel_message_counts=self._channel_counts,
+            chunk_count=len(self._chunk_indexes),
+            message_count=self._message_count,
+            metadata_count=self._metadata_count,
+            message_start_time=self._start_time,
+            message_end_time=self._end_time,
+            schema_count=len(self._schemas),
+        )
+        group(Opcode.SCHEMA, self._schemas.values())
+        group(Opcode.CHANNEL, self._channels.values())
+        group(Opcode.STATISTICS, [statistics])
+        group(Opcode.CHUNK_INDEX, self._chunk_indexes)
+        group(Opcode.ATTACHMENT_INDEX, [])
+        group(Opcode.METADATA_INDEX, self._metadata_indexes)
+        offsets_start = summary_start + builder.count
+        for offset in groups:
+            offset.write(builder)
+        summary = builder.end()  # type: ignore[no-untyped-call]
+        crc = zlib.crc32(summary)
+        crc = zlib.crc32(
+            struct.pack("<BQQQ", Opcode.FOOTER, 20, summary_start if summary else 0, offsets_start),
+            crc,
+        )
+        stream.write(summary)
+        footer = Footer(
+            summary_start=summary_start if summary else 0,
+            summary_offset_start=offsets_start,
+            summary_crc=crc,
+        )
+        stream.write(self._record(footer))
+        stream.write(MCAP0_MAGIC)

@@ -347,7 +347,7 @@ class McapSource:
                 try:
                     wire = read_wire_image(message.data)
                 except WireFormatError:
-                    image = parse(message.data)
+                    image = parse(bytes(message.data))
                     ts = image.timestamp
                     t = stamp(ts.seconds * 1_000_000_000 + ts.nanos, message.log_time)
                     return ImageSample(camera, t, image.data, normalise_format(image.format))
@@ -359,7 +359,7 @@ class McapSource:
             from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
 
             def read_foxglove_raw(message: Any) -> Sample:
-                image = RawImage.FromString(message.data)
+                image = RawImage.FromString(bytes(message.data))
                 ts = image.timestamp
                 t = stamp(ts.seconds * 1_000_000_000 + ts.nanos, message.log_time)
                 pixels = RawPixels(
@@ -372,7 +372,7 @@ class McapSource:
             raw_image = name == "foxglove.RawImage"
 
             def read_foxglove_json(message: Any) -> Sample:
-                image = json.loads(message.data)
+                image = json.loads(bytes(message.data))
                 ts = image.get("timestamp") or {}
                 t = stamp(
                     int(ts.get("sec", 0)) * 1_000_000_000 + int(ts.get("nsec", 0)),
@@ -441,7 +441,10 @@ class McapSource:
         if self._summary is not None:
             slack_ns = int(self._config.reorder_window_s * 1e9) // 2
             if self._summary.chunk_indexes and chunks_in_time_order(self._summary, slack_ns):
-                for channel, message in iter_chunked(self._stream, self._summary, topics=topics):
+                # views: an image's payload goes from the chunk read to the chunk written
+                # without a copy in between
+                chunks = iter_chunked(self._stream, self._summary, topics=topics, views=True)
+                for channel, message in chunks:
                     yield None, channel, message
             else:  # overlapping chunks (merged files) or none: the library orders by log time
                 yield from self._reader.iter_messages(topics=topics, log_time_order=True)
@@ -512,7 +515,7 @@ def _make_control_reader(
 ) -> Callable[[Any], Sample]:
     def read(message: Any) -> Sample:
         try:
-            decoded = decoder(message.data)
+            decoded = decoder(bytes(message.data))
         except (ValueError, KeyError, TypeError) as err:
             raise IngestError(f"{path}: cannot decode a control message ({err})") from err
         steering: float | None = None

@@ -1,0 +1,136 @@
+"""`ChunkedWriter` writes the mcap Writer's bytes; `iter_chunked` reads what mcap reads."""
+
+from __future__ import annotations
+
+import io
+from typing import Any
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from mcap.exceptions import McapError
+from mcap.reader import SeekingReader
+from mcap.writer import CompressionType, Writer
+
+from drivelog.io.mcap_stream import ChunkedWriter, iter_chunked
+
+COMPRESSIONS = {
+    "none": CompressionType.NONE,
+    "lz4": CompressionType.LZ4,
+    "zstd": CompressionType.ZSTD,
+}
+
+_messages = st.lists(
+    st.tuples(
+        st.integers(min_value=0, max_value=3),  # channel (index into the registered ones)
+        st.integers(min_value=0, max_value=2**63 - 1),  # log time
+        st.binary(max_size=300),
+        st.integers(min_value=0, max_value=2**63 - 1),  # publish time
+        st.integers(min_value=0, max_value=2**32 - 1),  # sequence
+        st.booleans(),  # a metadata record before this message
+    ),
+    max_size=40,
+)
+
+
+def _write(writer: Any, channels: int, messages: list[Any], *, parts: bool = False) -> None:
+    writer.start(profile="test", library="lib/1")
+    schema = writer.register_schema("s", "jsonschema", b'{"type":"object"}')
+    ids = [
+        writer.register_channel(
+            f"/t{k}", "json", schema if k % 2 else 0, {"k": str(k)} if k else {}
+        )
+        for k in range(channels)
+    ]
+    for k, (channel, log, data, publish, sequence, meta) in enumerate(messages):
+        if meta:
+            writer.add_metadata(f"m{k}", {"a": "b", "k": str(k)})
+        cid = ids[channel % channels]
+        if parts:
+            writer.add_message_parts(cid, log, publish, sequence, (data[:7], memoryview(data[7:])))
+        else:
+            writer.add_message(cid, log, data, publish, sequence)
+    writer.finish()
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    compression=st.sampled_from(sorted(COMPRESSIONS)),
+    chunk_size=st.sampled_from([0, 64, 1000, 1 << 20]),
+    channels=st.integers(min_value=1, max_value=4),
+    messages=_messages,
+    parts=st.booleans(),
+)
+def test_files_equal_the_mcap_writers_byte_for_byte(
+    compression: str, chunk_size: int, channels: int, messages: list[Any], parts: bool
+) -> None:
+    theirs, ours = io.BytesIO(), io.BytesIO()
+    _write(
+        Writer(theirs, chunk_size=chunk_size, compression=COMPRESSIONS[compression]),
+        channels,
+        messages,
+    )
+    _write(
+        ChunkedWriter(ours, chunk_size=chunk_size, compression=compression),
+        channels,
+        messages,
+        parts=parts,
+    )
+    assert ours.getvalue() == theirs.getvalue()
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    compression=st.sampled_from(sorted(COMPRESSIONS)),
+    chunk_size=st.sampled_from([0, 200, 1 << 20]),
+    messages=_messages,
+    topics=st.sampled_from([None, ["/t0"], ["/t1", "/t2"]]),
+    window=st.tuples(
+        st.none() | st.integers(min_value=0, max_value=2**63),
+        st.none() | st.integers(min_value=0, max_value=2**63),
+    ),
+    views=st.booleans(),
+)
+def test_iter_chunked_reads_what_the_mcap_reader_reads(
+    compression: str,
+    chunk_size: int,
+    messages: list[Any],
+    topics: list[str] | None,
+    window: tuple[int | None, int | None],
+    views: bool,
+) -> None:
+    stream = io.BytesIO()
+    _write(ChunkedWriter(stream, chunk_size=chunk_size, compression=compression), 3, messages)
+    stream.seek(0)
+    reader = SeekingReader(stream)
+    start, stop = window
+    if start is not None and stop is not None and stop < start:
+        start, stop = stop, start
+    expected = [
+        (c.topic, m.log_time, m.publish_time, m.sequence, m.data)
+        for _s, c, m in reader.iter_messages(
+            topics=topics, starting_at=start, ending_before=stop, log_time_order=False
+        )
+    ]
+    got = [
+        (c.topic, m.log_time, m.publish_time, m.sequence, bytes(m.data))
+        for c, m in iter_chunked(
+            stream, reader.get_summary(), topics=topics, start_ns=start, stop_ns=stop, views=views
+        )
+    ]
+    assert got == expected
+
+
+def test_a_corrupt_chunk_raises_an_mcap_error() -> None:
+    stream = io.BytesIO()
+    _write(ChunkedWriter(stream, chunk_size=0), 1, [(0, 1, b"x" * 50, 1, 0, False)] * 3)
+    stream.seek(0)
+    summary = SeekingReader(stream).get_summary()
+    assert summary is not None
+    data = bytearray(stream.getvalue())
+    at = summary.chunk_indexes[1].chunk_start_offset + 9 + 8 + 8 + 8 + 4
+    data[at : at + 4] = b"\xff" * 4  # the compression name's length
+    with pytest.raises(McapError, match="is corrupt: its compression name runs past its end"):
+        list(iter_chunked(io.BytesIO(bytes(data)), summary))
+    with pytest.raises(McapError, match="the file ends inside the chunk"):
+        list(iter_chunked(io.BytesIO(stream.getvalue()[: at + 20]), summary))
