@@ -300,6 +300,7 @@ def _print_summary(result: TrainResult) -> None:
         return "-" if value is None else f"{value:.{digits}f}"
 
     for m in result.epochs:
+        timing = result.timing(m)
         table.add_row(
             f"{m.epoch}{'*' if m.partial else ''}",
             str(m.step),
@@ -307,7 +308,7 @@ def _print_summary(result: TrainResult) -> None:
             fmt(m.val_loss),
             fmt(m.val_accuracy, 3),
             fmt(m.val_auroc, 3),
-            f"{m.examples_per_s:.1f}",
+            "-" if timing is None else f"{timing.examples_per_s:.1f}",
         )
     stdout.print(table)
     if any(m.partial for m in result.epochs):

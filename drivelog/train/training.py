@@ -21,6 +21,11 @@ Run folder::
     RUN_DIR/metrics.jsonl         one record per logged step ("kind": "step") and epoch ("epoch")
     RUN_DIR/metrics.csv           one row per epoch
     RUN_DIR/training-curve.png    losses, accuracy and AUROC over the run
+    RUN_DIR/timings.json          seconds and pairs/s per epoch (`drivelog.timings`): the one file
+                                  that differs between two runs of the same data and seed
+
+Every other file is the same, byte for byte, for the same data, seed and thread count; a
+``max_minutes`` budget stops where the clock says, so such a run is not repeatable.
 
 `train_on_batches` is the same loop over any source of `PairBatch`es (tests, studies).
 """
@@ -39,13 +44,14 @@ import time
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Final, Protocol
+from typing import TYPE_CHECKING, Any, Final, Protocol, TypeVar
 
 import numpy as np
 
 from drivelog.errors import TrainError
 from drivelog.io.atomic import atomic_open, atomic_path, write_json_atomic
 from drivelog.progress import NULL_PROGRESS, Progress, ProgressTask
+from drivelog.timings import read_timings, write_timings
 from drivelog.train.checkpoint import (
     check_same_model,
     load_checkpoint,
@@ -71,6 +77,8 @@ LOG_EVERY_STEPS: Final = 10
 EMBEDDING_CACHE_FEATURES: Final = 1024  # validation keeps per-frame embeddings up to this width
 CALIBRATION_BATCHES: Final = 32  # naive classifier: training batches its threshold is fit on
 
+_R = TypeVar("_R", "EpochMetrics", "EpochTiming")
+
 # glibc mallopt parameters (malloc.h): keep freed memory instead of returning it to the kernel
 _M_TRIM_THRESHOLD: Final = -1
 _M_MMAP_MAX: Final = -4
@@ -84,21 +92,33 @@ class PairSource(Protocol):
 
 @dataclass(frozen=True, slots=True)
 class EpochMetrics:
-    """One validated epoch (or the part of one that a budget allowed)."""
+    """One validated epoch (or the part of one that a budget allowed); no wall-clock figures,
+    so checkpoints and metrics logs are reproducible (those are `EpochTiming`)."""
 
     epoch: int  # 1-based
     step: int  # optimizer steps so far, all epochs
     train_loss: float
     train_examples: int
-    train_seconds: float
-    examples_per_s: float
     val_loss: float | None
     val_accuracy: float | None
     val_auroc: float | None
     val_examples: int
-    val_seconds: float
     partial: bool  # a budget (max_steps / max_minutes) ended the epoch early
     threshold: float | None = None  # remDIF / naive classifier: the cosine threshold
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True, slots=True)
+class EpochTiming:
+    """The wall-clock figures of one validated epoch: printed, and kept in ``timings.json``."""
+
+    epoch: int  # 1-based, as its `EpochMetrics`
+    step: int
+    train_seconds: float  # in training steps
+    val_seconds: float
+    examples_per_s: float  # training pairs per second of training steps
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -128,6 +148,14 @@ class TrainResult:
     device: str
     precision: str  # "bf16" | "fp32": what the extractor ran in
     warnings: tuple[str, ...] = ()
+    timings: tuple[EpochTiming, ...] = ()  # those known: timings.json may predate a resume
+
+    def timing(self, metrics: EpochMetrics) -> EpochTiming | None:
+        """The timing of an epoch of `epochs` (None when it was not kept)."""
+        for timing in self.timings:
+            if (timing.epoch, timing.step) == (metrics.epoch, metrics.step):
+                return timing
+        return None
 
 
 # --- pure helpers ----------------------------------------------------------------------------
@@ -588,10 +616,9 @@ def train_on_batches(
                     complete = next(groups, None) is None
                     break
         state.examples += examples
-        state.train_seconds += seconds
         if complete:
             state.epoch, state.epoch_step = epoch + 1, 0
-        metrics = _end_epoch(
+        metrics, timing = _end_epoch(
             model,
             train,
             val,
@@ -615,15 +642,13 @@ def train_on_batches(
             classes=class_list,
             complete=complete,
         )
-        progress.log(_epoch_line(metrics))
+        progress.log(_epoch_line(metrics, timing))
         if stopped != "epochs":
             break
 
-    epochs = tuple(
-        EpochMetrics(**{k: v for k, v in r.items() if k != "kind"})
-        for r in state.log
-        if r["kind"] == "epoch"
-    )
+    epochs = tuple(_known(EpochMetrics, r) for r in state.log if r["kind"] == "epoch")
+    names = {f.name for f in dataclasses.fields(EpochTiming)}
+    timings = tuple(_known(EpochTiming, t) for t in state.timings if names <= set(t))
     return TrainResult(
         run_dir=out_dir,
         best_checkpoint=best_path,
@@ -636,7 +661,14 @@ def train_on_batches(
         device=device,
         precision=precision,
         warnings=tuple(warnings),
+        timings=timings,
     )
+
+
+def _known(cls: type[_R], record: dict[str, Any]) -> _R:
+    """``cls`` from the keys of ``record`` that are its fields (a log may hold more)."""
+    names = {f.name for f in dataclasses.fields(cls)}
+    return cls(**{k: v for k, v in record.items() if k in names})
 
 
 @dataclass
@@ -645,9 +677,9 @@ class _RunState:
     epoch_step: int = 0  # optimizer steps done in the current epoch
     step: int = 0
     examples: int = 0
-    train_seconds: float = 0.0
     log: list[dict[str, Any]] = dataclasses.field(default_factory=list)
     best: dict[str, Any] = dataclasses.field(default_factory=dict)
+    timings: list[dict[str, Any]] = dataclasses.field(default_factory=list)  # timings.json
 
     def progress(self) -> dict[str, Any]:
         return {
@@ -655,7 +687,6 @@ class _RunState:
             "epoch_step": self.epoch_step,
             "step": self.step,
             "examples": self.examples,
-            "train_seconds": self.train_seconds,
         }
 
 
@@ -681,7 +712,7 @@ def _end_epoch(
     partial: bool,
     device: str,
     progress: Progress,
-) -> EpochMetrics:
+) -> tuple[EpochMetrics, EpochTiming]:
     from drivelog.train.differentiator import ThresholdHead
 
     threshold = None
@@ -714,18 +745,23 @@ def _end_epoch(
         step=state.step,
         train_loss=float(np.mean(losses)) if losses else math.nan,
         train_examples=examples,
-        train_seconds=seconds,
-        examples_per_s=examples / seconds if seconds > 0 else 0.0,
         val_loss=None if result is None else result.loss,
         val_accuracy=None if result is None else result.accuracy,
         val_auroc=None if result is None or math.isnan(result.auroc) else result.auroc,
         val_examples=0 if result is None else result.examples,
-        val_seconds=0.0 if result is None else result.seconds,
         partial=partial,
         threshold=threshold,
     )
+    timing = EpochTiming(
+        epoch=epoch + 1,
+        step=state.step,
+        train_seconds=seconds,
+        val_seconds=0.0 if result is None else result.seconds,
+        examples_per_s=examples / seconds if seconds > 0 else 0.0,
+    )
     state.log.append({"kind": "epoch", **metrics.to_dict()})
-    return metrics
+    state.timings.append(timing.to_dict())
+    return metrics, timing
 
 
 def _save(
@@ -760,9 +796,10 @@ def _save(
     if improved:
         save_checkpoint(out_dir / BEST_NAME, **payload)
     write_metrics(out_dir, state.log)
+    write_timings(out_dir, {"epochs": state.timings})
 
 
-def _epoch_line(m: EpochMetrics) -> str:
+def _epoch_line(m: EpochMetrics, timing: EpochTiming) -> str:
     val = (
         f"val loss {m.val_loss:.4f} acc {m.val_accuracy:.3f} auroc "
         f"{'n/a' if m.val_auroc is None else f'{m.val_auroc:.3f}'}"
@@ -772,7 +809,7 @@ def _epoch_line(m: EpochMetrics) -> str:
     part = " (stopped early)" if m.partial else ""
     return (
         f"epoch {m.epoch}{part}: step {m.step}, train loss {m.train_loss:.4f}, {val}, "
-        f"{m.examples_per_s:.1f} pairs/s"
+        f"{timing.examples_per_s:.1f} pairs/s"
     )
 
 
@@ -821,10 +858,16 @@ def _resume(
         epoch_step=int(p.get("epoch_step", 0)),
         step=int(p.get("step", 0)),
         examples=int(p.get("examples", 0)),
-        train_seconds=float(p.get("train_seconds", 0.0)),
         log=list(checkpoint.metrics),
         best=dict(checkpoint.best),
+        timings=_earlier_timings(last_path.parent),
     )
+
+
+def _earlier_timings(out_dir: Path) -> list[dict[str, Any]]:
+    """The epoch timings an earlier invocation left in ``timings.json`` (none if it is lost)."""
+    epochs = read_timings(out_dir).get("epochs")
+    return [t for t in epochs if isinstance(t, dict)] if isinstance(epochs, list) else []
 
 
 # --- the metrics log and the curve -----------------------------------------------------------
