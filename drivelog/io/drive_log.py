@@ -412,22 +412,36 @@ class DriveLogReader:
             )
         return counts
 
-    def _messages(
-        self, topics: list[str], *, start_ns: int | None = None, stop_ns: int | None = None
+    def messages(
+        self,
+        topics: list[str],
+        *,
+        start_ns: int | None = None,
+        stop_ns: int | None = None,
+        views: bool = False,
     ) -> Iterator[tuple[Any, Any]]:
-        """(channel, message) of ``topics`` in a time range, one chunk in memory at a time
-        (``iter_messages(log_time_order=False)`` would queue every matching chunk first)."""
+        """(channel, message) of ``topics`` with log time in ``[start_ns, stop_ns)``, chunk by
+        chunk in file order, one chunk in memory at a time (``iter_messages(log_time_order=False)``
+        would queue every matching chunk first). With ``views``, a message's ``data`` may be a
+        memoryview into its chunk (`iter_chunked`): read it before the next message."""
         from drivelog.io.mcap_stream import iter_chunked
 
         if self._summary.chunk_indexes:
             yield from iter_chunked(
-                self._stream, self._summary, topics=topics, start_ns=start_ns, stop_ns=stop_ns
+                self._stream,
+                self._summary,
+                topics=topics,
+                start_ns=start_ns,
+                stop_ns=stop_ns,
+                views=views,
             )
             return
         for _schema, channel, message in self._reader.iter_messages(
             topics=topics, starting_at=start_ns, ending_before=stop_ns
         ):
             yield channel, message
+
+    _messages = messages
 
     def controls(self) -> ControlTable:
         """The control sample of every frame (reads only the control messages' chunks)."""

@@ -282,53 +282,50 @@ def read_unit_frames(unit: FrameUnit) -> np.ndarray:
     decode fully and resize with INTER_AREA.
     """
     import cv2
-    from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
     from mcap.exceptions import McapError
-    from mcap.reader import make_reader
 
     from drivelog.contracts.drive_log import image_topic
+    from drivelog.ingest.protobuf_wire import WireFormatError, read_compressed_image
     from drivelog.io.drive_log import DriveLogReader
 
     path = Path(unit.drive_path)
     start, stop = unit.start_frame, unit.stop_frame
     height, width = unit.height, unit.width
     try:
-        with DriveLogReader(path) as reader:
-            meta = reader.meta
-            start_time: int | None = None
-            end_time: int | None = None
+        reader = DriveLogReader(path)
+    except DriveLogError as err:
+        raise PairsError(f"{err}; cannot preprocess its frames") from err
+    with reader:
+        meta = reader.meta
+        start_time: int | None = None
+        end_time: int | None = None
+        cameras = {image_topic(c): k for k, c in enumerate(meta.cameras)}
+        if 3 * len(cameras) != unit.channels:
+            raise PairsError(
+                f"{path}: has {len(cameras)} camera(s), the dataset's drive table says "
+                f"{unit.channels // 3}; re-run `drivelog label` on this drive log"
+            )
+        source = (meta.image_width, meta.image_height) if meta.image_width else None
+        flag = _decode_flag(source, height, width)
+        out = np.empty((stop - start, unit.channels, height, width), dtype=np.uint8)
+        seen = np.zeros((stop - start, len(cameras)), dtype=bool)
+        try:
             if start > 0 or stop < reader.topic_counts().get(image_topic(meta.cameras[0]), 0):
                 times = reader.controls().log_time_ns
                 period = round(1e9 / meta.fps) if meta.fps > 0 else 0
                 start_time = max(int(times[start]) - period, 0)
                 if stop < len(times):
                     end_time = int(times[stop]) + period
-    except DriveLogError as err:
-        raise PairsError(f"{err}; cannot preprocess its frames") from err
-    cameras = {image_topic(c): k for k, c in enumerate(meta.cameras)}
-    if 3 * len(cameras) != unit.channels:
-        raise PairsError(
-            f"{path}: has {len(cameras)} camera(s), the dataset's drive table says "
-            f"{unit.channels // 3}; re-run `drivelog label` on this drive log"
-        )
-    source = (meta.image_width, meta.image_height) if meta.image_width else None
-    flag = _decode_flag(source, height, width)
-    out = np.empty((stop - start, unit.channels, height, width), dtype=np.uint8)
-    seen = np.zeros((stop - start, len(cameras)), dtype=bool)
-    try:
-        with path.open("rb") as stream:
-            messages = make_reader(stream).iter_messages(
-                topics=list(cameras),
-                starting_at=start_time,
-                ending_before=end_time,
-                log_time_order=False,
+            # views: each JPEG is decoded straight from its chunk, without a protobuf copy
+            messages = reader.messages(
+                list(cameras), start_ns=start_time, stop_ns=end_time, views=True
             )
-            for _schema, channel, message in messages:
+            for channel, message in messages:
                 row = int(message.sequence) - start
                 if not 0 <= row < stop - start:
                     continue
                 k = cameras[channel.topic]
-                data = np.frombuffer(CompressedImage.FromString(message.data).data, np.uint8)
+                data = np.frombuffer(read_compressed_image(message.data).data, np.uint8)
                 image = cv2.imdecode(data, flag if flag is not None else cv2.IMREAD_COLOR)
                 if image is not None and image.shape[:2] != (height, width):
                     full = cv2.imdecode(data, cv2.IMREAD_COLOR)
@@ -344,11 +341,11 @@ def read_unit_frames(unit: FrameUnit) -> np.ndarray:
                     )
                 out[row, 3 * k : 3 * k + 3] = image[:, :, ::-1].transpose(2, 0, 1)
                 seen[row, k] = True
-    except (McapError, OSError, ValueError, EOFError) as err:
-        raise PairsError(
-            f"{path}: unreadable while preprocessing frames {start}..{stop} ({err}); check it "
-            f"with `drivelog doctor {path}`; cannot preprocess its frames"
-        ) from err
+        except (DriveLogError, McapError, WireFormatError, OSError, ValueError, EOFError) as err:
+            raise PairsError(
+                f"{path}: unreadable while preprocessing frames {start}..{stop} ({err}); check it "
+                f"with `drivelog doctor {path}`; cannot preprocess its frames"
+            ) from err
     if not seen.all():
         row = int(np.flatnonzero(~seen.all(axis=1))[0])
         raise PairsError(
