@@ -132,7 +132,10 @@ def _finished(
     receipt = _read_receipt(_receipt_path(course_dir, run_id))
     if receipt is None:
         return None
-    outputs = [RunOutput.from_dict(o, skipped=True) for o in receipt.get("outputs", [])]
+    outputs = [
+        RunOutput.from_dict({**o, "path": str(course_dir / o["path"])}, skipped=True)
+        for o in receipt.get("outputs", [])
+    ]
     if not outputs or not all(o.path.is_file() for o in outputs):
         return None
     if receipt.get("config") != config.to_dict():
@@ -348,7 +351,7 @@ def _publish(
     """Move staged parts to their final names; drop parts of an earlier ingest they replace."""
     finals = [course_dir / f"{part.run_id}.mcap" for part in staged]
     receipt = _read_receipt(_receipt_path(course_dir, run_id)) or {}
-    earlier = {Path(o["path"]) for o in receipt.get("outputs", []) if "path" in o}
+    earlier = {course_dir / o["path"] for o in receipt.get("outputs", []) if "path" in o}
     if not overwrite:
         clash = [f for f in finals if f.exists() and f not in earlier]
         if clash:
@@ -388,10 +391,19 @@ def _write_receipt(
             "source": str(outcome.source),
             "source_format": outcome.source_format,
             "config": config.to_dict(),
-            "outputs": [o.to_dict() for o in outcome.outputs],
+            "outputs": [_receipt_output(o, course_dir) for o in outcome.outputs],
             "warnings": list(outcome.warnings),
         },
     )
+
+
+def _receipt_output(output: RunOutput, course_dir: Path) -> dict[str, Any]:
+    """An output as the receipt keeps it: its path relative to the course folder (so two ingests
+    into two folders write the same receipt, and a moved folder still finds its drive logs)."""
+    data = output.to_dict()
+    if output.path.parent == course_dir:
+        data["path"] = output.path.name
+    return data
 
 
 def _job(source: Path, out_dir: Path, config: IngestConfig, overwrite: bool) -> Any:
