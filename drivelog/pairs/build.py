@@ -8,13 +8,16 @@ looks complete, and a rerun resumes):
 3. ``frames/manifest.json``;
 4. ``pairs/sections.parquet`` (every course, augmented ones included), the pair index,
    ``pairs/chunk-*/file-*.parquet``, then ``pairs/manifest.json``.
+
+The same dataset and config give the same files, byte for byte; the build's seconds are printed
+and written to ``pairs/timings.json`` (`drivelog.timings`), the one file that differs.
 """
 
 from __future__ import annotations
 
 import json
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Final
 
@@ -55,6 +58,7 @@ from drivelog.pairs.index import (
     plan_split,
 )
 from drivelog.progress import NULL_PROGRESS, Progress
+from drivelog.timings import write_timings
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -86,7 +90,7 @@ class PairsResult:
     batches: int
     pair_shards: int
     sections: tuple[SectionSummary, ...] = field(repr=False)
-    seconds: float = 0.0
+    seconds: float = 0.0  # wall time of the build: printed, and in pairs/timings.json only
 
     @property
     def sections_without_negatives(self) -> tuple[SectionSummary, ...]:
@@ -303,6 +307,7 @@ def build_pairs(
     )
     with progress.task("frames", total=total_frames) as task:
         records = run_units(units, engine=engine, jobs=jobs, task=task)
+    frames_seconds = time.perf_counter() - started
     write_json_atomic(
         frames_dir / MANIFEST_NAME,
         _frames_manifest(config, data.channels, frame_runs, list(zip(units, records, strict=True))),
@@ -332,7 +337,17 @@ def build_pairs(
         pairs_dir / MANIFEST_NAME,
         _pairs_manifest(root, config, plan, frames_sha256, sections, index, shards, result),
     )
-    return _with_time(result, time.perf_counter() - started)
+    seconds = time.perf_counter() - started
+    write_timings(
+        pairs_dir,
+        {
+            "seconds": seconds,
+            "frames_seconds": frames_seconds,
+            "pairs_seconds": seconds - frames_seconds,
+            "frames_per_s": total_frames / frames_seconds if frames_seconds > 0 else 0.0,
+        },
+    )
+    return replace(result, seconds=seconds)
 
 
 def _result(  # noqa: PLR0917 - private assembly of the result
@@ -367,12 +382,6 @@ def _result(  # noqa: PLR0917 - private assembly of the result
         pair_shards=pair_shards,
         sections=tuple(summaries),
     )
-
-
-def _with_time(result: PairsResult, seconds: float) -> PairsResult:
-    from dataclasses import replace
-
-    return replace(result, seconds=seconds)
 
 
 def _pairs_manifest(  # noqa: PLR0917 - private assembly of the manifest

@@ -142,5 +142,5 @@ def render_contact_sheet(
             )
     output = Path(output)
     with atomic_path(output) as tmp:
-        figure.savefig(tmp, format="png", dpi=dpi)
+        figure.savefig(tmp, format="png", dpi=dpi, metadata={"Software": None})
     return ContactSheet(path=output, pair_ids=tuple(int(p) for p in chosen["pair_id"]))

@@ -22,6 +22,7 @@ from drivelog.errors import ContractError, FormatVersionError, PairsError
 from drivelog.io.atomic import sha256_file
 from drivelog.io.shards import read_frames_manifest, read_pairs_manifest
 from drivelog.pairs import PairsConfig, build_pairs, pairs_stats
+from drivelog.timings import TIMINGS_NAME
 from tests.pairs.conftest import TINY_SHARDS, CourseSpec, build_dataset
 
 if TYPE_CHECKING:
@@ -31,8 +32,13 @@ CONFIG = PairsConfig(frame_shard_bytes=TINY_SHARDS)
 
 
 def _files(root: Path) -> dict[str, str]:
-    """sha256 of every file the pairs stage wrote."""
-    paths = [p for d in (FRAMES_DIR, PAIRS_DIR) for p in (root / d).rglob("*") if p.is_file()]
+    """sha256 of every file the pairs stage wrote but its wall-clock figures (timings.json)."""
+    paths = [
+        p
+        for d in (FRAMES_DIR, PAIRS_DIR)
+        for p in (root / d).rglob("*")
+        if p.is_file() and p.name != TIMINGS_NAME
+    ]
     return {str(p.relative_to(root)): sha256_file(p) for p in sorted(paths)}
 
 
