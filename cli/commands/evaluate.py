@@ -270,7 +270,9 @@ def evaluate(  # noqa: PLR0917 - typer maps every flag to an argument
             _print_sections(result)
     _print_table(table)
     if output is not None:
-        stdout.print(f"wrote {output}/results.md, results.csv, results.json and runs/")
+        stdout.print(
+            f"wrote {output}/results.md, results.csv, results.json, runs/ and timings.json"
+        )
 
 
 def _print_sections(result: EvalResult) -> None:
@@ -338,7 +340,7 @@ def _print_table(table: EvalTable) -> None:
             f"{r.score:.3f}",
             f"{r.sections_passed}/{r.sections}",
             f"{r.switches_on_time}/{r.sections}",
-            f"{r.seconds:.1f}",
+            f"{table.seconds(r):.1f}",
         )
     stdout.print(detail)
 
@@ -374,16 +376,18 @@ def _print_study(result: StudyResult) -> None:
 
     table = Table(title="study: one-shot score per held-out pair")
     table.add_column("configuration")
-    for column in (*result.pairs, "mean", "passed", "val AUROC"):
+    for column in (*result.pairs, "mean", "passed", "val AUROC", "train min"):
         table.add_column(column, justify="right")
     for row in result.rows:
         auroc = "-" if row.val_auroc is None else f"{row.val_auroc:.3f}"
+        minutes = result.train_minutes.get(row.name)
         table.add_row(
             row.name,
             *(f"{row.scores[p]:.3f}" for p in result.pairs),
             f"{row.mean:.3f}",
             f"{row.passed}/{len(result.pairs)}",
             auroc,
+            "-" if minutes is None else f"{minutes:.1f}",
         )
     stdout.print(table)
 

@@ -5,6 +5,9 @@ drive log once per frame size, and returns an `EvalTable`: one row per (detector
 with one row per detector and one column per pair (the layout of the paper's tables), written as
 Markdown, CSV and JSON. `run_evaluation` is `drivelog eval`: it loads the checkpoints, calibrates
 the baselines on the training dataset and calls `evaluate_detectors`.
+
+The same detectors and drive logs give the same files, byte for byte: the seconds each test took
+are printed and written to ``timings.json`` (`drivelog.timings`), never into the results.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ from drivelog.contracts.shards import DEFAULT_HEIGHT, DEFAULT_WIDTH
 from drivelog.errors import EvalError
 from drivelog.io.memory import Memory, read_memory
 from drivelog.progress import NULL_PROGRESS, Progress
+from drivelog.timings import write_timings
 from drivelog.train.evaluate import (
     EvalConfig,
     EvalResult,
@@ -117,7 +121,7 @@ def detector_frame_size(scorer: WindowScorer, default: tuple[int, int]) -> tuple
 
 @dataclass(frozen=True, slots=True)
 class EvalRow:
-    """One line of the results table."""
+    """One line of the results table (no wall-clock figure: those are `EvalTable.timings`)."""
 
     detector: str
     pair: str
@@ -127,7 +131,6 @@ class EvalRow:
     sections_passed: int
     switches_on_time: int
     completed: bool
-    seconds: float
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -139,7 +142,6 @@ class EvalRow:
             "sections_passed": self.sections_passed,
             "switches_on_time": self.switches_on_time,
             "completed": self.completed,
-            "seconds": self.seconds,
         }
 
 
@@ -154,7 +156,6 @@ def result_row(pair: EvalPair, result: EvalResult) -> EvalRow:
         sections_passed=sum(s.passed for s in report.sections),
         switches_on_time=result.closed_loop.n_on_time,
         completed=result.closed_loop.completed,
-        seconds=result.seconds,
     )
 
 
@@ -173,6 +174,18 @@ class EvalTable:
             if row.detector == detector and row.pair == pair:
                 return row.score
         raise EvalError(f"no result for detector {detector!r} on pair {pair!r}")
+
+    def seconds(self, row: EvalRow) -> float:
+        """The wall time of the test behind ``row`` (a row of `rows`)."""
+        return self.results[self.rows.index(row)].seconds
+
+    def timings(self) -> dict[str, Any]:
+        """The wall-clock figures of the tests, for ``timings.json``: seconds per row."""
+        rows = [
+            {"detector": r.detector, "pair": r.pair, "seconds": result.seconds}
+            for r, result in zip(self.rows, self.results, strict=True)
+        ]
+        return {"seconds": sum(r["seconds"] for r in rows), "rows": rows}
 
     def summary(self) -> list[dict[str, Any]]:
         """One row per detector: its score on each pair, the mean, and pairs passed."""
@@ -213,13 +226,12 @@ class EvalTable:
             )
         lines += [
             "",
-            "| detector | pair | score | passed | sections passed | switches on time | s |",
-            "| --- | --- | ---: | :---: | ---: | ---: | ---: |",
+            "| detector | pair | score | passed | sections passed | switches on time |",
+            "| --- | --- | ---: | :---: | ---: | ---: |",
         ]
         lines += [
             f"| {r.detector} | {r.pair} | {r.score:.3f} | {'yes' if r.passed else 'no'} | "
-            f"{r.sections_passed}/{r.sections} | {r.switches_on_time}/{r.sections} | "
-            f"{r.seconds:.1f} |"
+            f"{r.sections_passed}/{r.sections} | {r.switches_on_time}/{r.sections} |"
             for r in self.rows
         ]
         return "\n".join(lines) + "\n"
@@ -237,7 +249,8 @@ class EvalTable:
         return buffer.getvalue()
 
     def write(self, out_dir: Path, *, stem: str = "results") -> list[Path]:
-        """``stem``.md, .csv and .json in ``out_dir`` (atomically); returns their paths."""
+        """``stem``.md, .csv and .json in ``out_dir`` (atomically), and the seconds in
+        ``timings.json``; returns the paths of the results."""
         from drivelog.io.atomic import atomic_open, write_json_atomic
 
         out_dir = Path(out_dir)
@@ -249,6 +262,7 @@ class EvalTable:
             paths.append(path)
         write_json_atomic(out_dir / f"{stem}.json", self.to_dict())
         paths.append(out_dir / f"{stem}.json")
+        write_timings(out_dir, self.timings())
         return paths
 
 
@@ -307,7 +321,7 @@ def evaluate_detectors(
 ) -> EvalTable:
     """Every detector on every (teach, repeat) pair; each drive log decoded once per frame size.
 
-    With ``out_dir``: ``results.{md,csv,json}`` and, per detector and pair,
+    With ``out_dir``: ``results.{md,csv,json}``, ``timings.json`` and, per detector and pair,
     ``runs/<detector>/<pair>.json`` (predictions, report, replay) and ``.png`` (`plot_one_shot`).
     """
     from drivelog.io.atomic import write_json_atomic
@@ -360,7 +374,8 @@ def evaluate_detectors(
                 progress.log(
                     f"{row.detector} on {row.pair}: score {row.score:.3f}, "
                     f"{row.sections_passed}/{row.sections} sections passed, "
-                    f"{row.switches_on_time}/{row.sections} switches on time"
+                    f"{row.switches_on_time}/{row.sections} switches on time "
+                    f"({result.seconds:.1f} s)"
                 )
                 if out_dir is not None:
                     stem = Path(out_dir) / "runs" / _file_name(row.detector) / _file_name(row.pair)
@@ -393,12 +408,13 @@ class EvalRequest:
     config: EvalConfig = field(default_factory=EvalConfig)
 
     def to_dict(self) -> dict[str, Any]:
+        """The request as results.json records it: not ``out_dir`` (the folder the file is in),
+        so two runs into two folders write the same bytes."""
         return {
             "pairs": [p.to_dict() for p in self.pairs],
             "models": [str(m) for m in self.models],
             "baselines": list(self.baselines),
             "dataset": None if self.dataset is None else str(self.dataset),
-            "out_dir": None if self.out_dir is None else str(self.out_dir),
             "plots": self.plots,
             "config": self.config.to_dict(),
         }

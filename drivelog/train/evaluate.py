@@ -301,7 +301,7 @@ class EvalResult:
     predictions: np.ndarray  # float64 [N]: p_i, NaN for the first window - 1 frames
     report: OneShotReport
     closed_loop: ClosedLoop
-    seconds: float  # wall time of embedding + scoring + replay
+    seconds: float  # wall time of embedding + scoring + replay (printed; not in `to_dict`)
 
     @property
     def score(self) -> float:
@@ -317,7 +317,6 @@ class EvalResult:
             "passed": self.report.passed,
             "report": self.report.to_dict(),
             "closed_loop": self.closed_loop.to_dict(),
-            "seconds": self.seconds,
         }
         for report, section in zip(data["report"]["sections"], self.sections, strict=True):
             report["direction"] = str(section.direction)

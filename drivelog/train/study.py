@@ -25,6 +25,10 @@ The grid is a TOML file (see ``examples/study.toml``)::
     OUT/models/<name>/          each configuration's training run (`drivelog train` layout)
     OUT/eval/                   `drivelog eval`'s outputs for all of them (tables, JSON, PNGs)
     OUT/study.md, .csv, .json   the study table
+    OUT/timings.json            the minutes each configuration trained (`drivelog.timings`)
+
+The same dataset, grid and seeds give the same files, byte for byte, ``timings.json`` files aside;
+checkpoints are named relative to ``OUT``.
 """
 
 from __future__ import annotations
@@ -39,6 +43,7 @@ from typing import Any, Final
 
 from drivelog.errors import DrivelogError, EvalError
 from drivelog.progress import NULL_PROGRESS, Progress
+from drivelog.timings import write_timings
 from drivelog.train.eval_table import (
     BASELINES,
     EvalPair,
@@ -166,7 +171,8 @@ def read_grid(path: Path) -> StudyGrid:
 
 @dataclass(frozen=True, slots=True)
 class StudyRow:
-    """One configuration (or baseline): its one-shot scores and how its training went."""
+    """One configuration (or baseline): its one-shot scores and how its training went (its
+    minutes are `StudyResult.train_minutes`: they are no result)."""
 
     name: str
     scores: dict[str, float]  # pair -> score
@@ -174,8 +180,7 @@ class StudyRow:
     val_loss: float | None
     val_auroc: float | None
     steps: int | None
-    train_minutes: float | None
-    checkpoint: str | None
+    checkpoint: str | None  # relative to the study folder
 
     @property
     def mean(self) -> float:
@@ -191,6 +196,7 @@ class StudyResult:
     pairs: tuple[str, ...]
     eval_table: EvalTable
     grid: StudyGrid
+    train_minutes: dict[str, float] = field(default_factory=dict)  # configuration -> wall time
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -200,7 +206,7 @@ class StudyResult:
         }
 
     def markdown(self) -> str:
-        head = ["configuration", *self.pairs, "mean", "passed", "val loss", "val AUROC", "min"]
+        head = ["configuration", *self.pairs, "mean", "passed", "val loss", "val AUROC"]
         lines = ["| " + " | ".join(head) + " |", "| --- |" + " ---: |" * (len(head) - 1)]
         for r in self.rows:
             cells = [
@@ -210,7 +216,6 @@ class StudyResult:
                 f"{r.passed}/{len(self.pairs)}",
                 _number(r.val_loss),
                 _number(r.val_auroc),
-                _number(r.train_minutes, 1),
             ]
             lines.append("| " + " | ".join(cells) + " |")
         return "\n".join(lines) + "\n"
@@ -221,7 +226,7 @@ class StudyResult:
 
         buffer = io.StringIO()
         head = ["configuration", *self.pairs, "mean", "passed", "val_loss", "val_auroc"]
-        head += ["steps", "train_minutes", "checkpoint"]
+        head += ["steps", "checkpoint"]
         writer = csv.writer(buffer, lineterminator="\n")
         writer.writerow(head)
         for r in self.rows:
@@ -234,7 +239,6 @@ class StudyResult:
                     "" if r.val_loss is None else r.val_loss,
                     "" if r.val_auroc is None else r.val_auroc,
                     "" if r.steps is None else r.steps,
-                    "" if r.train_minutes is None else r.train_minutes,
                     r.checkpoint or "",
                 ]
             )
@@ -250,6 +254,7 @@ class StudyResult:
                 handle.write(text)
             paths.append(path)
         write_json_atomic(Path(out_dir) / "study.json", self.to_dict())
+        write_timings(Path(out_dir), {"train_minutes": self.train_minutes})
         return [*paths, Path(out_dir) / "study.json"]
 
 
@@ -292,6 +297,7 @@ def run_study(
     frame_size = dataset_frame_size(dataset_root)
     detectors: list[WindowScorer] = []
     trained: dict[str, dict[str, Any]] = {}
+    minutes: dict[str, float] = {}
     for k, entry in enumerate(grid.entries):
         run_dir = out_dir / "models" / entry.name
         progress.log(f"study: training {entry.name} ({k + 1}/{len(grid.entries)}) -> {run_dir}")
@@ -306,9 +312,9 @@ def run_study(
             "val_loss": None if best is None else best.val_loss,
             "val_auroc": None if best is None else best.val_auroc,
             "steps": result.steps,
-            "train_minutes": (time.perf_counter() - started) / 60.0,
-            "checkpoint": str(result.best_checkpoint),
+            "checkpoint": _relative(result.best_checkpoint, out_dir),
         }
+        minutes[entry.name] = (time.perf_counter() - started) / 60.0
         detectors.append(renamed(load_scorer(result.best_checkpoint), entry.name))
     if "seqslam" in grid.baselines:
         calibration = calibrate_seqslam(dataset_root, progress=progress)
@@ -337,10 +343,17 @@ def run_study(
                 val_loss=info.get("val_loss"),
                 val_auroc=info.get("val_auroc"),
                 steps=info.get("steps"),
-                train_minutes=info.get("train_minutes"),
                 checkpoint=info.get("checkpoint"),
             )
         )
-    study = StudyResult(tuple(rows), pair_names, table, grid)
+    study = StudyResult(tuple(rows), pair_names, table, grid, train_minutes=minutes)
     study.write(out_dir)
     return study
+
+
+def _relative(path: Path, root: Path) -> str:
+    """``path`` relative to ``root`` where it lies inside it (POSIX separators), else as given."""
+    try:
+        return Path(path).relative_to(root).as_posix()
+    except ValueError:
+        return str(path)
