@@ -339,13 +339,14 @@ def _print_steer(result: SteerTrainResult) -> None:
     for column in ("epoch", "step", "train loss", "val MAE", *map(str, TASKS), "frames/s"):
         epochs.add_column(column, justify="right")
     for m in result.epochs:
+        timing = result.timing(m)
         epochs.add_row(
             f"{m.epoch}{'*' if m.partial else ''}",
             str(m.step),
             _fmt(m.train_loss, 4),
             _fmt(m.val.mae),
             *(_fmt(v) for v in m.val.per_task),
-            f"{m.frames_per_s:.0f}",
+            "-" if timing is None else f"{timing.examples_per_s:.0f}",
         )
     stdout.print(epochs)
     final = Table(

@@ -10,7 +10,7 @@ read back with ``torch.load(..., weights_only=True)``::
     train_config       SteerTrainConfig.to_dict() without the model
     model              the state dict (tensors)
     optimizer          Adam's state dict
-    progress           {"epoch", "step", "frames", "train_seconds"}
+    progress           {"epoch", "step"} (no wall-clock figure: those are in timings.json)
     metrics            every logged record (metrics.jsonl)
     best               {"epoch", "step", "val_mae"} of the best checkpoint so far, or {}
     task_means         mean normalised steering per task (TASKS order) of the training frames

@@ -18,6 +18,8 @@ baseline that predicts each task's mean training steering. Checkpoints (`steer_c
     RUN_DIR/metrics.jsonl          one record per logged step ("kind": "step") and epoch ("epoch")
     RUN_DIR/metrics.csv            one row per epoch
     RUN_DIR/training-curve.png     loss, and validation MAE per task against the baseline
+    RUN_DIR/timings.json           seconds and frames/s per epoch (`drivelog.timings`): the one
+                                   file that differs between two runs of the same data and seed
 
 `train_steer_on_samples` is the same loop over any frame array (tests, synthetic tasks). The
 device, precision, seeding and glibc helpers are the MCN trainer's (`drivelog.train.training`).
@@ -44,6 +46,7 @@ from drivelog.navigate.config import STEERING_SCALE, TASKS, SteerModelConfig, St
 from drivelog.navigate.steer_checkpoint import save_steer_checkpoint
 from drivelog.navigate.steer_data import SteerSamples, load_samples, mirror_frames
 from drivelog.progress import NULL_PROGRESS, Progress
+from drivelog.timings import write_timings
 from drivelog.train.training import (
     BEST_NAME,
     CONFIG_NAME,
@@ -53,6 +56,7 @@ from drivelog.train.training import (
     LOG_EVERY_STEPS,
     METRICS_CSV,
     METRICS_JSONL,
+    EpochTiming,
     epoch_seed,
     keep_freed_memory,
     resolve_device,
@@ -106,14 +110,14 @@ def baseline_report(means: list[float], samples: SteerSamples) -> MaeReport:
 
 @dataclass(frozen=True, slots=True)
 class SteerEpochMetrics:
-    """One validated epoch (or the part of one that ``max_steps`` allowed)."""
+    """One validated epoch (or the part of one that ``max_steps`` allowed); no wall-clock
+    figures, so checkpoints and metrics logs are reproducible (those are `EpochTiming`s, whose
+    ``examples_per_s`` counts training frames)."""
 
     epoch: int  # 1-based
     step: int  # optimizer steps so far
     train_loss: float
     train_frames: int
-    train_seconds: float
-    frames_per_s: float
     val: MaeReport
     partial: bool
 
@@ -124,7 +128,7 @@ class SteerEpochMetrics:
 
 def epoch_fields() -> list[str]:
     """The columns of ``metrics.csv``."""
-    base = ["epoch", "step", "train_loss", "train_frames", "train_seconds", "frames_per_s"]
+    base = ["epoch", "step", "train_loss", "train_frames"]
     return [*base, *MaeReport(None, (None,) * 3, (0,) * 3).to_dict("val"), "partial"]
 
 
@@ -148,6 +152,14 @@ class SteerTrainResult:
     task_means: tuple[float, ...]  # normalised
     val_runs: tuple[str, ...]
     warnings: tuple[str, ...] = ()
+    timings: tuple[EpochTiming, ...] = ()  # one per epoch, as timings.json holds them
+
+    def timing(self, metrics: SteerEpochMetrics) -> EpochTiming | None:
+        """The timing of an epoch of `epochs` (None when it was not kept)."""
+        for timing in self.timings:
+            if (timing.epoch, timing.step) == (metrics.epoch, metrics.step):
+                return timing
+        return None
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -363,6 +375,7 @@ def train_steer_on_samples(
         },
     )
     log: list[dict[str, Any]] = []
+    timings: list[EpochTiming] = []
     best: dict[str, Any] = {}
     step = 0
     stopped = "epochs"
@@ -408,6 +421,7 @@ def train_steer_on_samples(
                     stopped = "max_steps"
                     complete = k + 1 >= steps_per_epoch
                     break
+        tick = time.perf_counter()
         with progress.task(f"validate epoch {epoch + 1}", total=None):
             report = (
                 mae_report(
@@ -421,12 +435,18 @@ def train_steer_on_samples(
             step=step,
             train_loss=float(np.mean(losses)) if losses else math.nan,
             train_frames=seen,
-            train_seconds=seconds,
-            frames_per_s=seen / seconds if seconds > 0 else 0.0,
             val=report,
             partial=not complete,
         )
+        timing = EpochTiming(
+            epoch=epoch + 1,
+            step=step,
+            train_seconds=seconds,
+            val_seconds=time.perf_counter() - tick,
+            examples_per_s=seen / seconds if seconds > 0 else 0.0,
+        )
         log.append({"kind": "epoch", **metrics.to_dict()})
+        timings.append(timing)
         score = report.mae if report.mae is not None else metrics.train_loss
         improved = not best or (not math.isnan(score) and score < best["score"])
         if improved:
@@ -436,7 +456,7 @@ def train_steer_on_samples(
             "model": model,
             "train_config": config,
             "optimizer_state": optimizer.state_dict(),
-            "progress": {"epoch": epoch + 1, "step": step, "train_seconds": seconds},
+            "progress": {"epoch": epoch + 1, "step": step},
             "metrics": log,
             "best": best,
             "task_means": means,
@@ -449,7 +469,8 @@ def train_steer_on_samples(
         if improved:
             save_steer_checkpoint(best_path, **payload)
         write_steer_metrics(out_dir, log, baseline)
-        progress.log(_epoch_line(metrics, baseline))
+        write_timings(out_dir, {"epochs": [t.to_dict() for t in timings]})
+        progress.log(_epoch_line(metrics, timing, baseline))
         if stopped != "epochs":
             break
 
@@ -459,8 +480,6 @@ def train_steer_on_samples(
             step=r["step"],
             train_loss=r["train_loss"],
             train_frames=r["train_frames"],
-            train_seconds=r["train_seconds"],
-            frames_per_s=r["frames_per_s"],
             val=_report_of(r, "val"),
             partial=r["partial"],
         )
@@ -484,6 +503,7 @@ def train_steer_on_samples(
         task_means=tuple(means),
         val_runs=samples.val_runs,
         warnings=samples.warnings,
+        timings=tuple(timings),
     )
 
 
@@ -499,14 +519,15 @@ def _fmt(value: float | None) -> str:
     return "n/a" if value is None else f"{value:.2f}"
 
 
-def _epoch_line(m: SteerEpochMetrics, baseline: MaeReport) -> str:
+def _epoch_line(m: SteerEpochMetrics, timing: EpochTiming, baseline: MaeReport) -> str:
     part = " (stopped early)" if m.partial else ""
     tasks = ", ".join(
         f"{t} {_fmt(v)}" for t, v in zip(TASKS, m.val.per_task, strict=True) if v is not None
     )
     return (
         f"epoch {m.epoch}{part}: step {m.step}, train loss {m.train_loss:.4f}, val MAE "
-        f"{_fmt(m.val.mae)} ({tasks}; baseline {_fmt(baseline.mae)}), {m.frames_per_s:.0f} frames/s"
+        f"{_fmt(m.val.mae)} ({tasks}; baseline {_fmt(baseline.mae)}), "
+        f"{timing.examples_per_s:.0f} frames/s"
     )
 
 

@@ -11,8 +11,8 @@ A checkpoint is ``torch.save`` of a plain dict, written atomically and read back
     model              the model's state dict (tensors)
     optimizer          Adam's state dict (tensors and numbers), for --resume
     progress           {"epoch": completed epochs, "epoch_step": optimizer steps into the next
-                        epoch, "step": total optimizer steps, "examples": pairs seen,
-                        "train_seconds": time spent in training steps}
+                        epoch, "step": total optimizer steps, "examples": pairs seen}
+                       (no wall-clock figure: those are in the run's timings.json)
     metrics            one dict per validated epoch (EpochMetrics.to_dict())
     best               {"epoch", "val_loss"} of the best checkpoint so far, or {}
     classes            the naive classifier's section-end classes ("course/section"), else []

@@ -118,7 +118,7 @@ class EpochTiming:
     step: int
     train_seconds: float  # in training steps
     val_seconds: float
-    examples_per_s: float  # training pairs per second of training steps
+    examples_per_s: float  # training examples (pairs; frames for steering) per training second
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

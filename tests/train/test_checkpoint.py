@@ -35,7 +35,7 @@ def _save(path: Path, **overrides: object) -> Path:
         path,
         model=model,
         train_config=TrainConfig(model=config, epochs=2),
-        progress={"epoch": 1, "epoch_step": 0, "step": 5, "examples": 40, "train_seconds": 1.5},
+        progress={"epoch": 1, "epoch_step": 0, "step": 5, "examples": 40},
         metrics=[{"kind": "epoch", "epoch": 1, "val_loss": 0.5}],
         best={"epoch": 1, "loss": 0.5},
     )
