@@ -40,7 +40,10 @@ from drivelog.train.teach import LabelConfigLike, build_memory, resolve_label_co
 
 @dataclass(frozen=True, slots=True)
 class EvalPair:
-    """A one-shot test: teach on one drive log, repeat on another of the same path."""
+    """A one-shot test: teach on one drive log, repeat on another of the same path.
+
+    Unnamed pairs are named `pair_name` (``<course>:<teach run>-><repeat run>``) when evaluated.
+    """
 
     teach: Path
     repeat: Path
@@ -52,6 +55,33 @@ class EvalPair:
 
     def to_dict(self) -> dict[str, str]:
         return {"name": self.label, "teach": str(self.teach), "repeat": str(self.repeat)}
+
+
+def run_ids(path: Path) -> tuple[str, str]:
+    """(course id, run id) of a drive log, or of the teach run of a memory file (``.npz``)."""
+    path = Path(path)
+    if path.suffix == ".npz":
+        meta = read_memory(path).meta
+        return str(meta.get("course_id", path.parent.name)), str(meta.get("run_id", path.stem))
+    from drivelog.io.drive_log import DriveLogReader
+
+    with DriveLogReader(path) as reader:
+        return reader.meta.course_id, reader.meta.run_id
+
+
+def pair_name(teach: Path, repeat: Path) -> str:
+    """``<course>:<teach run>-><repeat run>`` (e.g. ``lab-c00:r0->r1``) from the runs' own ids;
+    a repeat run of another course keeps its course: ``c1:a->c2:b``."""
+    course, teach_run = run_ids(teach)
+    repeat_course, repeat_run = run_ids(repeat)
+    other = repeat_run if repeat_course == course else f"{repeat_course}:{repeat_run}"
+    return f"{course}:{teach_run}->{other}"
+
+
+def named_pairs(pairs: Sequence[EvalPair]) -> list[EvalPair]:
+    """``pairs`` each with its own name: the given one, else `pair_name`; repeats numbered."""
+    names = unique_names([p.name or pair_name(p.teach, p.repeat) for p in pairs])
+    return [EvalPair(p.teach, p.repeat, n) for p, n in zip(pairs, names, strict=True)]
 
 
 def read_pairs_file(path: Path) -> list[EvalPair]:
@@ -335,11 +365,7 @@ def evaluate_detectors(
     label = resolve_label_config(label_config)
     names = unique_names([d.name for d in detectors])
     detectors = [renamed(d, n) for d, n in zip(detectors, names, strict=True)]
-    pair_names = unique_names([p.label for p in pairs])
-    pairs = [
-        p if p.label == n else EvalPair(p.teach, p.repeat, n)
-        for p, n in zip(pairs, pair_names, strict=True)
-    ]
+    pairs = named_pairs(pairs)
     rows, results = [], []
     with progress.task("one-shot tests", total=len(pairs) * len(detectors)) as task:
         for pair in pairs:

@@ -222,6 +222,22 @@ def test_replay_counts_restart_at_each_switch_and_stop_when_the_queue_is_empty()
     assert replay_queue(score, n_entries=3, **kwargs) == [16, 29]  # entry 2 never fires
 
 
+def test_pairs_are_named_course_teach_repeat(
+    course: tuple[Path, Path], drive_log_factory: Callable[..., Path], tmp_path: Path
+) -> None:
+    from drivelog.train.eval_table import EvalPair, named_pairs, pair_name
+
+    teach, repeat = course
+    other = drive_log_factory(n_frames=20, course_id="lab-c01", run_id="r1")
+    memory = tmp_path / "m.npz"
+    teach_memory(teach, memory)
+    assert pair_name(teach, repeat) == "course:a->b"
+    assert pair_name(memory, repeat) == "course:a->b"  # the memory's teach run
+    assert pair_name(teach, other) == "course:a->lab-c01:r1"
+    pairs = [EvalPair(teach, repeat), EvalPair(memory, repeat), EvalPair(repeat, teach, "back")]
+    assert [p.label for p in named_pairs(pairs)] == ["course:a->b", "course:a->b#2", "back"]
+
+
 def test_config_errors() -> None:
     with pytest.raises(EvalError, match="batch sizes must be >= 1"):
         EvalConfig(score_batch=0)
@@ -242,12 +258,12 @@ def test_many_detectors_on_many_pairs_make_one_table(
     assert table.detectors == ("constant-1.0", "constant-1.0#2")
     # constant 1 scores 1 on this course of short sections (see above), constant 0 scores 0
     assert table.score("constant-1.0", "ab") == 1.0
-    assert table.score("constant-1.0#2", "taught->" + repeat.stem) == 0.0
+    assert table.score("constant-1.0#2", "course:a->b") == 0.0  # named by the runs' ids
     summary = table.summary()
     assert summary[0]["mean"] == 1.0
     assert summary[1]["passed"] == "0/2"
     markdown = table.markdown().splitlines()
-    assert markdown[0] == f"| detector | ab | taught->{repeat.stem} | mean | passed |"
+    assert markdown[0] == "| detector | ab | course:a->b | mean | passed |"
     assert markdown[2] == "| constant-1.0 | 1.000 | 1.000 | 1.000 | 2/2 |"
     assert table.csv().splitlines()[0].startswith("detector,pair,score,passed,sections")
     assert (tmp_path / "out/runs/constant-1.0_2/ab.json").is_file()

@@ -99,9 +99,9 @@ def test_eval_many_pairs_with_tables_and_outputs(
     for name in ("results.md", "results.csv", "results.json"):
         assert (out / name).is_file()
     data = json.loads((out / "results.json").read_text())
-    assert [r["pair"] for r in data["rows"]] == [f"{a.stem}->{b.stem}"] * 2 + ["back"] * 2
+    assert [r["pair"] for r in data["rows"]] == ["course:a->b"] * 2 + ["back"] * 2
     assert [r["detector"] for r in data["rows"]] == ["seqslam", "seqslam#2"] * 2
-    assert (out / "runs/seqslam" / f"{a.stem}_to_{b.stem}.png").is_file()
+    assert (out / "runs/seqslam/course_a_to_b.png").is_file()
     run = json.loads((out / "runs/seqslam/back.json").read_text())
     assert len(run["predictions"]) == 86
     assert run["predictions"][:9] == [None] * 9
