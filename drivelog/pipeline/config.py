@@ -190,10 +190,21 @@ def parse_config(data: dict[str, Any], *, base: Path, source: str = "") -> Pipel
         test_sources = tuple(str(s) for s in table.pop("test_sources", ()))
         if not sources:
             raise PipelineError("[ingest]: give sources = [...] (paths or globs of recordings)")
+        mapping_file = table.pop("mapping", None) if isinstance(table.get("mapping"), str) else None
+        ingest_config = _build(IngestConfig, table, "[ingest]")
+        if mapping_file is not None:
+            from drivelog.ingest import load_mapping_file
+
+            loaded = load_mapping_file(Path(_resolve(mapping_file, base)))
+            ingest_config = dataclasses.replace(
+                ingest_config,
+                mapping=loaded.mapping.merged(ingest_config.mapping),
+                calibration=ingest_config.calibration or loaded.calibration,
+            )
         ingest = IngestPlan(
             sources=tuple(_resolve(s, base) for s in sources),
             test_sources=tuple(_resolve(s, base) for s in test_sources),
-            config=_build(IngestConfig, table, "[ingest]"),
+            config=ingest_config,
         )
     elif "simulate" in data:
         for name, fleet_table in data["simulate"].items():

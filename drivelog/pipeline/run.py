@@ -51,7 +51,9 @@ def run_pipeline(
     A stage is skipped when its marker says it completed with the same fingerprint (its config,
     the fingerprints of the stages before it, and for ingest the source files' names, sizes and
     modification times) and its outputs still exist. ``from_stage`` forces that stage and every
-    later one. An interrupted stage left no marker, so the next run redoes it from scratch.
+    later one. An interrupted stage left no completion marker, so the next run does it again:
+    training resumes from its last checkpoint (which reproduces the uninterrupted weights), the
+    other stages start over (they are deterministic, so the result is the same).
     """
     if from_stage is not None and from_stage not in STAGES:
         raise PipelineError(f"unknown stage {from_stage!r}; stages are {', '.join(STAGES)}")
@@ -73,7 +75,9 @@ def run_pipeline(
             outcomes.append(StageOutcome(stage, False, 0.0, record.outputs))
         else:
             state.invalidate(stage)
-            progress.log(f"[{stage}] running")
+            ctx.resume = not forced and state.started_with(stage) == print_
+            state.mark_started(stage, print_)
+            progress.log(f"[{stage}] {'resuming' if ctx.resume else 'running'}")
             outputs, summary = STAGE_FUNCTIONS[stage](ctx)
             ctx.records[stage] = summary
             state.mark_complete(StageRecord(stage, print_, tuple(outputs), summary))

@@ -40,6 +40,7 @@ class StageContext:
     progress: Progress = NULL_PROGRESS
     records: dict[str, dict[str, Any]] = field(default_factory=dict)  # earlier stages' summaries
     warnings: list[str] = field(default_factory=list)
+    resume: bool = False  # the stage began before with the same fingerprint and was interrupted
 
     @property
     def out(self) -> Path:
@@ -95,14 +96,16 @@ def run_drives(ctx: StageContext) -> tuple[list[str], dict[str, Any]]:
         for name, patterns in ((TRAIN_FLEET, plan.sources), (TEST_FLEET, plan.test_sources)):
             if not patterns:
                 continue
-            out = ctx.fresh_dir(f"{DRIVES_DIR}/{name}")
+            # resumed: keep what an interrupted run finished (ingest skips those sources)
+            relative = f"{DRIVES_DIR}/{name}"
+            out = ctx.out / relative if ctx.resume else ctx.fresh_dir(relative)
             result = ingest_sources(
                 expand_sources(patterns),
                 out,
                 plan.config,
                 jobs=config.jobs,
                 progress=ctx.progress,
-                overwrite=True,
+                overwrite=not ctx.resume,
             )
             result.raise_on_failure()
             for warning in result.warnings:
@@ -199,9 +202,18 @@ def run_pairs(ctx: StageContext) -> tuple[list[str], dict[str, Any]]:
 
 
 def _train(ctx: StageContext, relative: str, config: Any) -> dict[str, Any]:
-    from drivelog.train.training import train_mcn
+    """Train into ``relative``; an interrupted run of the same stage resumes from its last
+    checkpoint (`train_mcn` reproduces the uninterrupted weights), else it starts afresh."""
+    import dataclasses
 
-    out = ctx.fresh_dir(relative)
+    from drivelog.train.training import LAST_NAME, train_mcn
+
+    out = ctx.out / relative
+    if ctx.resume and (out / LAST_NAME).is_file():
+        config = dataclasses.replace(config, resume=True)
+        ctx.progress.log(f"resuming {relative} from {LAST_NAME}")
+    else:
+        out = ctx.fresh_dir(relative)
     result = train_mcn(ctx.out / DATASET_DIR, out, config, progress=ctx.progress)
     for warning in result.warnings:
         ctx.warn(warning)

@@ -88,3 +88,15 @@ class PipelineState:
 
     def invalidate(self, stage: str) -> None:
         self._marker(stage).unlink(missing_ok=True)
+
+    def mark_started(self, stage: str, fingerprint_: str) -> None:
+        """Note that ``stage`` began with this fingerprint (so an interrupted run can resume)."""
+        write_json_atomic(self.dir / f"{stage}.started.json", {"fingerprint": fingerprint_})
+
+    def started_with(self, stage: str) -> str | None:
+        """The fingerprint ``stage`` last began with, or None."""
+        path = self.dir / f"{stage}.started.json"
+        try:
+            return str(json.loads(path.read_text())["fingerprint"])
+        except (OSError, ValueError, KeyError, TypeError):
+            return None

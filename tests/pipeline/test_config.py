@@ -1,0 +1,77 @@
+"""The pipeline's TOML: strict tables, one-line errors that name the table and key."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from cli.app import app
+from drivelog.errors import PipelineError
+from drivelog.pipeline import STAGES, DemoSize, demo_data, load_config, parse_config
+
+
+def test_example_run_toml_parses() -> None:
+    config = load_config(Path("examples/run.toml"))
+    assert config.ingest is not None
+    assert config.ingest.sources[0].endswith("recordings/track-*.bag")
+    assert config.pairs.to_dict()["split"] == "random"
+    assert config.train.epochs == 3
+
+
+def test_demo_is_a_valid_pipeline() -> None:
+    config = parse_config(demo_data(DemoSize(), out="/tmp/x"), base=Path.cwd())
+    roles = [(f.name, f.role, f.config.world) for f in config.fleets]
+    assert roles == [
+        ("train", "train", "office"),
+        ("test", "test", "lab"),
+        ("perturbed", "test", "lab"),
+    ]
+    assert config.fleets[2].config.perturb.yaw_offset_deg == 4.0
+    assert config.train.max_steps == DemoSize().train_steps
+    assert config.baselines.naive_train.model.head == "classifier"
+
+
+@pytest.mark.parametrize(
+    ("data", "match"),
+    [
+        (
+            {"simulate": {"train": {"world": "office"}}, "label": {"turn": 3}},
+            r"\[label\]: unknown key\(s\) turn",
+        ),
+        ({"simulate": {"train": {"wrld": "office"}}}, r"\[simulate.train\]: unknown key\(s\) wrld"),
+        ({"simulate": {"test": {"world": "lab"}}}, "at least one fleet with role = 'train'"),
+        ({}, r"needs an \[ingest\] table"),
+        ({"ingest": {"sources": ["a"]}, "simulate": {"train": {}}}, "cannot both be given"),
+        ({"ingest": {}}, r"give sources = \[...\]"),
+        ({"simulate": {"train": {}}, "eval": {"pairs": [{"teach": "a"}]}}, r"pairs\[0\]: give"),
+        ({"simulate": {"train": {}}, "train": {"model": "resnet"}}, "unknown model 'resnet'"),
+        ({"simulate": {"train": {}}, "pipeline": {"output": "x"}}, r"\[pipeline\]: unknown key"),
+    ],
+)
+def test_bad_tables_name_the_problem(data: dict, match: str) -> None:
+    with pytest.raises(PipelineError, match=match):
+        parse_config(data, base=Path.cwd())
+
+
+def test_cli_errors_are_one_line(tmp_path: Path) -> None:
+    runner = CliRunner()
+    missing = runner.invoke(app, ["run", str(tmp_path / "nope.toml")])
+    assert missing.exit_code == 1
+    assert "nope.toml: no such config file" in missing.output
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[label\n")
+    result = runner.invoke(app, ["run", str(bad)])
+    assert result.exit_code == 1
+    assert "bad.toml: not valid TOML" in result.output
+    assert "Traceback" not in result.output
+    assert not (tmp_path / "drivelog-run").exists()
+
+
+def test_unknown_from_stage(tiny_config: Path) -> None:
+    result = CliRunner().invoke(app, ["run", str(tiny_config), "--from", "lunch"])
+    assert result.exit_code == 1
+    assert f"unknown stage 'lunch'; stages are {', '.join(STAGES)}" in " ".join(
+        result.output.split()
+    )
