@@ -8,7 +8,7 @@ A `DrivelogError` becomes one line on stderr and the error's exit code; no trace
 from __future__ import annotations
 
 import sys
-from typing import Any
+from typing import Any, Final
 
 import typer
 from typer import _click as click  # typer >= 0.20 vendors click; its Context is this one
@@ -17,9 +17,33 @@ from typer.core import TyperGroup
 from drivelog import __version__
 from drivelog.errors import DrivelogError
 
+# `drivelog --help` lists the commands in the order the data flows through them; a command not
+# named here comes after these, in the order it was registered.
+COMMAND_ORDER: Final = (
+    "ingest",
+    "info",
+    "doctor",
+    "simulate",
+    "label",
+    "plot",
+    "pairs",
+    "train",
+    "teach",
+    "eval",
+    "study",
+    "repeat",
+    "demo",
+    "run",
+)
+
 
 class DrivelogGroup(TyperGroup):
-    """The root group: turns drivelog's errors into one-line messages and exit codes."""
+    """The root group: lists its commands in the data's order (`COMMAND_ORDER`) and turns
+    drivelog's errors into one-line messages and exit codes."""
+
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        rank = {name: k for k, name in enumerate(COMMAND_ORDER)}
+        return sorted(super().list_commands(ctx), key=lambda name: rank.get(name, len(rank)))
 
     def invoke(self, ctx: click.Context) -> Any:
         try:

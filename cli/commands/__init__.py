@@ -1,6 +1,7 @@
 """One module per stage; each has ``register(app)`` that adds its commands to the root app.
 
-The order here is the data's path and the order of `drivelog --help`.
+`drivelog --help` lists the commands in the data's order (`cli.app.COMMAND_ORDER`), whatever
+the order here.
 """
 
 from __future__ import annotations
