@@ -21,6 +21,7 @@ from drivelog.errors import TrainError
 Extractor = Literal["conv2d", "conv3d", "none"]
 Differentiator = Literal["lstm", "rnn", "dense", "transformer", "threshold"]
 Head = Literal["siamese", "classifier"]
+InputNorm = Literal["none", "frame"]
 Precision = Literal["auto", "fp32", "bf16"]
 DeviceName = Literal["auto", "cpu", "cuda"]
 
@@ -127,6 +128,13 @@ class MCNConfig:
     remDIF learns it from this start, the naive classifier calibrates it on validation pairs."""
     cosine_temperature: float = 10.0
     """remDIF / naive classifier: training logit = temperature * (cosine - threshold)."""
+    input_norm: InputNorm = "none"
+    """Pixel preprocessing of the Conv extractor: "none" (pixels scaled to [0, 1], the paper) or
+    "frame" (each frame's channels standardised: minus their mean, over their standard
+    deviation, so a run's exposure and lighting cancel out)."""
+    unit_embedding: bool = False
+    """Scale every Conv embedding to unit length, so the memory layer's distances stay on one
+    scale in places the model never saw."""
     head: Head = "siamese"
     """"siamese" (the MCN and its ablations) or "classifier" (the naive baseline: a Conv-k
     classifier with one class per section end, scored by cosine similarity at test time)."""
@@ -205,6 +213,12 @@ class MCNConfig:
         _check_choice("extractor", self.extractor, EXTRACTORS)
         _check_choice("differentiator", self.differentiator, DIFFERENTIATORS)
         _check_choice("head", self.head, get_args(Head))
+        _check_choice("input_norm", self.input_norm, get_args(InputNorm))
+        if self.extractor != "conv2d" and (self.input_norm != "none" or self.unit_embedding):
+            raise TrainError(
+                "model config: input_norm and unit_embedding belong to the Conv extractor "
+                f"(extractor='conv2d'), not {self.extractor!r}"
+            )
         for name in ("layers", "kernel", "filters", "embedding", "channels", "height", "width"):
             if getattr(self, name) < 1:
                 raise TrainError(f"model config: {name} must be >= 1, got {getattr(self, name)}")

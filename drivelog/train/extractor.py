@@ -45,9 +45,17 @@ class ConvExtractor(nn.Module):
             channels = config.filters
         self.blocks = nn.Sequential(*blocks)
         self.dense = nn.Linear(config.conv_features, config.embedding)
+        self.frame_norm = config.input_norm == "frame"
+        self.unit_embedding = config.unit_embedding
 
     def forward(self, frames: torch.Tensor) -> torch.Tensor:
+        if self.frame_norm:  # each frame's channels to zero mean and unit spread
+            mean = frames.mean(dim=(2, 3), keepdim=True)
+            std = frames.std(dim=(2, 3), keepdim=True)
+            frames = (frames - mean) / (std + 1e-3)
         embedding: torch.Tensor = self.dense(self.blocks(frames).flatten(1))
+        if self.unit_embedding:
+            embedding = nn.functional.normalize(embedding.float(), dim=1)
         return embedding
 
 

@@ -205,6 +205,30 @@ def test_the_extractor_is_siamese() -> None:
     assert torch.allclose(torch.diagonal(memory, dim1=1, dim2=2), torch.zeros(2, 10), atol=1e-6)
 
 
+def test_frame_norm_cancels_a_frames_exposure() -> None:
+    """input_norm="frame": a frame and the same frame darker (gain and offset) embed alike."""
+    config = tiny_config(input_norm="frame")
+    model = build_model(config, seed=0).eval()
+    frames = _frames(4, config).float()
+    darker = (frames * 0.6 + 12.0).round()
+    with torch.no_grad():
+        bright, dim = model.embed(frames.to(torch.uint8)), model.embed(darker.to(torch.uint8))
+        plain = build_model(tiny_config(), seed=0).eval()
+        plain_gap = plain.embed(frames.to(torch.uint8)) - plain.embed(darker.to(torch.uint8))
+    gap = (bright - dim).abs().max().item()
+    assert gap < 0.05 * bright.abs().max().item()
+    assert plain_gap.abs().max().item() > 10 * gap  # without it, exposure moves the embedding
+
+
+def test_unit_embeddings_have_length_one() -> None:
+    config = tiny_config(unit_embedding=True)
+    model = build_model(config, seed=0).eval()
+    with torch.no_grad():
+        lengths = model.embed(_frames(5, config)).norm(dim=1)
+    assert torch.allclose(lengths, torch.ones(5), atol=1e-5)
+    assert config.name == "mcn-lstm(unit_embedding=True)"
+
+
 def test_the_naive_classifier_classifies_and_scores_by_cosine() -> None:
     config = tiny_config(**PRESETS["naive"], classes=5)
     model = build_model(config, seed=0).eval()
@@ -355,6 +379,8 @@ def test_presets_and_names() -> None:
         ({"differentiator": "threshold"}, "set memory='cossim'"),
         ({"head": "classifier"}, "use model_preset"),
         ({"memory": "l5"}, "unknown distance"),
+        ({"input_norm": "batch"}, "input_norm must be one of"),
+        ({"extractor": "none", "input_norm": "frame"}, "belong to the Conv extractor"),
     ],
 )
 def test_bad_model_configs_name_the_field(overrides: dict[str, object], message: str) -> None:
