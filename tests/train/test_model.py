@@ -226,7 +226,7 @@ def test_unit_embeddings_have_length_one() -> None:
     with torch.no_grad():
         lengths = model.embed(_frames(5, config)).norm(dim=1)
     assert torch.allclose(lengths, torch.ones(5), atol=1e-5)
-    assert config.name == "mcn-lstm(unit_embedding=True)"
+    assert config.name.endswith(",unit_embedding=True)")
 
 
 def test_the_naive_classifier_classifies_and_scores_by_cosine() -> None:
