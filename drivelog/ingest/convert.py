@@ -323,6 +323,9 @@ def ingest_source(
             with progress.task(f"ingest {source.name}", total=layout.frames_hint) as bar:
                 _read(opened, runs, sync, checker, bar)
                 staged = runs.finish(tolerance_ns=sync.tolerance_ns, period_ns=sync.period_ns)
+                # the total was the source's own count: frames lost to sync or bad images end
+                # the bar short of it, so it closes at the frames written
+                bar.update(total=sum(part.frames for part in staged))
             _require_frames(staged, source, layout, runs, opened.report.counts)
             warnings = _source_warnings(opened, checker, sync, calibration_note)
             outputs = _publish(source, fmt, course_dir, run_id, staged, overwrite=overwrite)

@@ -434,10 +434,9 @@ def label_drives(
     if foxglove:
         from drivelog.label.foxglove import write_label_mcap
 
-        with progress.task("write Foxglove label files", total=len(labelled)) as task:
-            for run in labelled:
-                if run.calibrated is None:
-                    continue
+        steered = [(run, run.calibrated) for run in labelled if run.calibrated is not None]
+        with progress.task("write Foxglove label files", total=len(steered)) as task:
+            for run, calibrated in steered:
                 target = labels_path(run.path)
                 write_label_mcap(
                     target,
@@ -445,7 +444,7 @@ def label_drives(
                     run_id=run.meta.run_id,
                     status=run.status,
                     log_time_ns=run.log_time_ns,
-                    steering_norm=run.calibrated,
+                    steering_norm=calibrated,
                     sections=run.sections,
                     config=config,
                 )
@@ -578,14 +577,15 @@ def _refine_course(
     ok = [r for r in runs if r.status is RunStatus.OK]
     if len(ok) < 2:
         return None
+    n_boundaries = len(ok[0].sections) - 1
     cameras = {r.meta.cameras for r in ok}
     if len(cameras) > 1:
         warnings.append(
             f"course {course_id}: runs have different cameras ({sorted(cameras)}); "
             "section ends were not refined"
         )
+        task.advance(n_boundaries)  # its boundaries are counted in the bar's total
         return None
-    n_boundaries = len(ok[0].sections) - 1
     stats: list[tuple[float, float, float, float]] = []
     ends = {r.meta.run_id: [s.stop for s in r.sections] for r in ok}
     originals = {k: list(v) for k, v in ends.items()}

@@ -98,6 +98,16 @@ def test_corrupt_jpeg_frames_are_skipped_and_counted(folder: Path, tmp_path: Pat
     assert info["sync"]["unmatched"] == {"left": 0, "right": 2}  # their partners made no frame
 
 
+def test_the_progress_bar_closes_at_the_frames_written(folder: Path, tmp_path: Path) -> None:
+    from tests.progress import CheckedProgress
+
+    source = rec.make_mcap_foxglove(folder / "drive.mcap", corrupt=frozenset({5, 9}))
+    progress = CheckedProgress()
+    config = IngestConfig(calibration=UNIT_CALIBRATION)
+    ingest_sources([source], tmp_path / "out", config, progress=progress)
+    assert [(b.total, b.done) for b in progress.bars] == [(38, 38)]  # the source said 40
+
+
 def test_missing_topic_or_field_is_one_line_and_writes_nothing(
     folder: Path, tmp_path: Path
 ) -> None:

@@ -18,7 +18,7 @@ from drivelog.io.dataset import read_dataset
 from drivelog.label import Calibration, LabelConfig, LabelResult, find_drive_logs, label_drives
 from drivelog.label.build import labels_path
 from drivelog.label.foxglove import LABELS_TOPIC, LOG_TOPIC, SECTIONS_TOPIC
-from tests.factories import PWM, steering_profile
+from tests.factories import PWM, make_drive_log, steering_profile
 from tests.label.conftest import COURSE, write_course, write_future_drive_log
 
 if TYPE_CHECKING:
@@ -349,3 +349,23 @@ def test_mixed_frame_rates_are_warned(drive: Callable[..., Path], tmp_path: Path
     assert any(
         "differ in frame rate (15 fps: 1 runs, 30 fps: 1 runs)" in w for w in result.warnings
     )
+
+
+def test_every_progress_bar_fills_even_with_runs_left_out(tmp_path: Path) -> None:
+    from tests.progress import CheckedProgress
+
+    write_course(tmp_path / "drives", shifts=(0, 4))
+    make_drive_log(path=tmp_path / "drives" / "c1-short.mcap", n_frames=8, run_id="short")
+    make_drive_log(  # a course whose runs have other cameras: its ends are not refined
+        path=tmp_path / "drives" / "c2-a.mcap", steering_norm=steering_profile(COURSE),
+        course_id="c2", run_id="a", width=84, height=47,
+    )  # fmt: skip
+    make_drive_log(
+        path=tmp_path / "drives" / "c2-b.mcap", steering_norm=steering_profile(COURSE),
+        course_id="c2", run_id="b", width=84, height=47, cameras=("left",),
+    )  # fmt: skip
+    progress = CheckedProgress()
+    config = LabelConfig(refine_ends=True)
+    label_drives([tmp_path / "drives"], tmp_path / "ds", config, foxglove=True, progress=progress)
+    assert "write Foxglove label files" in [b.description for b in progress.bars]
+    assert progress.unfilled() == []
