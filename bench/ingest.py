@@ -240,7 +240,7 @@ def main() -> None:
     if args.child:
         child(Path(args.child[0]), Path(args.child[1]))
         return
-    from drivelog.ingest.allocator import keep_freed_memory
+    from drivelog.allocator import keep_freed_memory
 
     keep_freed_memory()  # as ingest does; set first, so the bare loops run with it too
     frames = 600 if args.quick else 3000

@@ -149,15 +149,11 @@ def measure(dataset: Path, variant: str, *, steps: int, threads: int) -> dict[st
     import torch
     import torch.nn.functional as nnf
 
+    from drivelog.allocator import keep_freed_memory
     from drivelog.io.shards import PairReader
     from drivelog.train.config import MCNConfig
     from drivelog.train.model import build_model
-    from drivelog.train.training import (
-        group_batches,
-        keep_freed_memory,
-        merge_batches,
-        train_step,
-    )
+    from drivelog.train.training import group_batches, merge_batches, train_step
 
     naive, channels_last, bf16, sections, keep, _ = VARIANTS[variant]
     torch.set_num_threads(threads)

@@ -1,11 +1,12 @@
-"""Ask glibc to keep freed memory for reuse while ingesting.
+"""Ask glibc to keep freed memory for reuse: ingest and training allocate and free big blocks.
 
 Ingest allocates and frees a few large buffers per frame (chunk reads, 60 kB image payloads, the
-writer's chunk); glibc returns such memory to the kernel and faults it back in, and a fresh 4 KiB
-page costs about 1.9 us in this VM (PERF-NOTES): 40-60 page faults a stereo frame. Turning off
-trimming and mmap for big blocks (the runtime form of ``GLIBC_TUNABLES=glibc.malloc.mmap_max=0:
-glibc.malloc.trim_threshold=...``) removed nearly all of them and about 40 % of ingest's CPU time
-per frame. The process keeps its peak memory, which streaming keeps small (about 100 MB).
+writer's chunk); a training step allocates and frees tens of MB. glibc returns such memory to the
+kernel and faults it back in, and a fresh 4 KiB page costs about 1.9 us in this VM (PERF-NOTES):
+40-60 page faults a stereo frame of ingest. Turning off trimming and mmap for big blocks (the
+runtime form of ``GLIBC_TUNABLES=glibc.malloc.mmap_max=0:glibc.malloc.trim_threshold=...``)
+removed nearly all of them: about 40 % of ingest's CPU time per frame, 1.15-2.3x faster training.
+The process keeps its peak memory, which streaming keeps small (ingest: about 100 MB).
 """
 
 from __future__ import annotations

@@ -21,9 +21,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, Final
 
 from drivelog import __version__
+from drivelog.allocator import keep_freed_memory
 from drivelog.contracts.drive_log import UNIT_CALIBRATION
 from drivelog.errors import DrivelogError, IngestError
-from drivelog.ingest.allocator import keep_freed_memory
 from drivelog.ingest.detect import detect_format, discover_sources
 from drivelog.ingest.frames import FrameChecker
 from drivelog.ingest.naming import default_ids, sanitise_id
@@ -433,7 +433,7 @@ def ingest_sources(
     ``sources`` may name recordings or folders of recordings. A source that fails is listed in
     `IngestResult.failures` and the others go on; call `IngestResult.raise_on_failure` to make any
     failure an error. ``jobs`` > 1 ingests that many sources at once in worker processes. The
-    process asks glibc to keep freed memory (`drivelog.ingest.allocator`).
+    process asks glibc to keep freed memory (`drivelog.allocator`).
     """
     paths: list[Path] = []
     unusable: dict[int, SourceFailure] = {}

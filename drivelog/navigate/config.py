@@ -158,7 +158,7 @@ class SteerTrainConfig:
     """Seeds the initial weights, the split and the batch order: same seed, data and thread
     count => the same weights on the CPU."""
     keep_freed_memory: bool = True
-    """Ask glibc to keep freed memory for reuse (`drivelog.train.training.keep_freed_memory`)."""
+    """Ask glibc to keep freed memory for reuse (`drivelog.allocator.keep_freed_memory`)."""
 
     def __post_init__(self) -> None:
         if not isinstance(self.model, SteerModelConfig):

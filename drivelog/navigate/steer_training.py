@@ -22,7 +22,8 @@ baseline that predicts each task's mean training steering. Checkpoints (`steer_c
                                    file that differs between two runs of the same data and seed
 
 `train_steer_on_samples` is the same loop over any frame array (tests, synthetic tasks). The
-device, precision, seeding and glibc helpers are the MCN trainer's (`drivelog.train.training`).
+device, precision and seeding helpers are the MCN trainer's (`drivelog.train.training`); the glibc
+one is `drivelog.allocator`'s.
 """
 
 from __future__ import annotations
@@ -40,6 +41,7 @@ from typing import TYPE_CHECKING, Any, Final
 
 import numpy as np
 
+from drivelog.allocator import keep_freed_memory
 from drivelog.errors import TrainError
 from drivelog.io.atomic import atomic_open, atomic_path, write_json_atomic
 from drivelog.navigate.config import STEERING_SCALE, TASKS, SteerModelConfig, SteerTrainConfig
@@ -58,7 +60,6 @@ from drivelog.train.training import (
     METRICS_JSONL,
     EpochTiming,
     epoch_seed,
-    keep_freed_memory,
     resolve_device,
     resolve_precision,
 )

@@ -33,13 +33,11 @@ Every other file is the same, byte for byte, for the same data, seed and thread 
 from __future__ import annotations
 
 import csv
-import ctypes
 import dataclasses
 import hashlib
 import io
 import json
 import math
-import sys
 import time
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
@@ -48,6 +46,7 @@ from typing import TYPE_CHECKING, Any, Final, Protocol, TypeVar
 
 import numpy as np
 
+from drivelog.allocator import keep_freed_memory
 from drivelog.errors import TrainError
 from drivelog.io.atomic import atomic_open, atomic_path, write_json_atomic
 from drivelog.progress import NULL_PROGRESS, Progress, ProgressTask
@@ -78,10 +77,6 @@ EMBEDDING_CACHE_FEATURES: Final = 1024  # validation keeps per-frame embeddings 
 CALIBRATION_BATCHES: Final = 32  # naive classifier: training batches its threshold is fit on
 
 _R = TypeVar("_R", "EpochMetrics", "EpochTiming")
-
-# glibc mallopt parameters (malloc.h): keep freed memory instead of returning it to the kernel
-_M_TRIM_THRESHOLD: Final = -1
-_M_MMAP_MAX: Final = -4
 
 
 class PairSource(Protocol):
@@ -248,24 +243,6 @@ def epoch_seed(seed: int, epoch: int) -> int:
 
 
 # --- the machine -----------------------------------------------------------------------------
-
-
-def keep_freed_memory() -> bool:
-    """Ask glibc to keep freed memory for reuse (no trimming, no mmap for big blocks).
-
-    The runtime equivalent of ``GLIBC_TUNABLES=glibc.malloc.mmap_max=0:glibc.malloc.
-    trim_threshold=...`` (PERF-NOTES: 1.15-2.3x faster training): every training step allocates
-    and frees tens of MB, and fresh pages cost ~1.9 us each in this VM. The process keeps its
-    peak memory. Returns False where there is no glibc.
-    """
-    if not sys.platform.startswith("linux"):
-        return False
-    try:
-        libc = ctypes.CDLL("libc.so.6")
-        ok = libc.mallopt(_M_MMAP_MAX, 0) == 1
-        return bool(ok and libc.mallopt(_M_TRIM_THRESHOLD, 2**31 - 1) == 1)
-    except (OSError, AttributeError):
-        return False
 
 
 def resolve_device(name: str) -> str:

@@ -308,7 +308,8 @@ def test_validation_embeds_each_distinct_frame_once() -> None:
 def test_machine_settings() -> None:
     import sys
 
-    from drivelog.train.training import keep_freed_memory, native_bf16, resolve_precision
+    from drivelog.allocator import keep_freed_memory
+    from drivelog.train.training import native_bf16, resolve_precision
 
     assert keep_freed_memory() is sys.platform.startswith("linux")
     assert resolve_precision("fp32", "cpu") == "fp32"
