@@ -39,11 +39,11 @@ Course options (applied by `label_drives`, which sees all runs of a course):
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass
 from enum import StrEnum
 from typing import TYPE_CHECKING, Any
 
+from drivelog.config_dict import enum_choice, typed_fields
 from drivelog.contracts.drive_log import STEERING_NORM_LIMIT
 from drivelog.errors import LabelError
 
@@ -79,7 +79,11 @@ class LabelConfig:
     def __post_init__(self) -> None:
         calibrate: object = self.calibrate
         if not isinstance(calibrate, Calibration):
-            object.__setattr__(self, "calibrate", _calibration(calibrate))
+            object.__setattr__(
+                self,
+                "calibrate",
+                enum_choice(Calibration, "calibrate", calibrate, error=LabelError),
+            )
         problems = []
         if not (0 < self.turn_threshold < self.peak_threshold <= STEERING_NORM_LIMIT):
             problems.append(
@@ -139,52 +143,7 @@ class LabelConfig:
 
         Keys that are missing take their defaults (a dataset written before an option existed).
         """
-        if not hasattr(data, "keys"):
-            raise LabelError(f"label parameters must be a mapping, got {type(data).__name__}")
-        fields = {f.name: f for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - set(fields))
-        if unknown:
-            raise LabelError(
-                f"label parameters: unknown key(s) {', '.join(map(str, unknown))}; "
-                f"known keys are {', '.join(fields)}"
-            )
-        values: dict[str, Any] = {}
-        for name, value in data.items():
-            default = getattr(cls(), name)
-            values[name] = _typed(name, value, default)
+        values = typed_fields(
+            cls, data, "label parameters", error=LabelError, item="label parameter"
+        )
         return cls(**values)
-
-
-def _calibration(value: object) -> Calibration:
-    try:
-        return Calibration(str(value))
-    except ValueError as err:
-        choices = ", ".join(c.value for c in Calibration)
-        raise LabelError(f"calibrate must be one of {choices}, got {value!r}") from err
-
-
-def _typed(name: str, value: Any, default: Any) -> Any:
-    """Check one value against the type of its default."""
-    wrong = LabelError(
-        f"label parameter {name} = {value!r} should be {type(default).__name__} "
-        f"(default {default!r})"
-    )
-    if isinstance(default, Calibration):
-        if not isinstance(value, str):
-            raise wrong
-        return _calibration(value)
-    if isinstance(default, bool):
-        if not isinstance(value, bool):
-            raise wrong
-        return value
-    if isinstance(default, int):
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise wrong
-        return value
-    if isinstance(default, float):
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise wrong
-        if not math.isfinite(value):
-            raise wrong
-        return float(value)
-    raise wrong  # pragma: no cover - every field has one of the types above

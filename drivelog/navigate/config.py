@@ -15,9 +15,10 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Any, Final, Literal, get_args
 
+from drivelog.config_dict import check_choice, config_from_dict
 from drivelog.contracts.dataset import Direction
 from drivelog.errors import NavigateError, TrainError
-from drivelog.train.config import DeviceName, Precision, _check_choice, _from_dict
+from drivelog.train.config import DeviceName, Precision
 from drivelog.train.trigger import TRIGGER_FRAMES, TRIGGER_THRESHOLD
 
 Arch = Literal["per-task", "conditioned"]
@@ -75,8 +76,8 @@ class SteerModelConfig:
     """Input width in pixels (SPEC §4)."""
 
     def __post_init__(self) -> None:
-        _check_choice("arch", self.arch, ARCHS)
-        _check_choice("backbone", self.backbone, BACKBONES)
+        check_choice("arch", self.arch, ARCHS, error=TrainError)
+        check_choice("backbone", self.backbone, BACKBONES, error=TrainError)
         for name in ("layers", "kernel", "filters", "embedding", "hidden", "channels"):
             if getattr(self, name) < 1:
                 raise TrainError(
@@ -100,7 +101,7 @@ class SteerModelConfig:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> SteerModelConfig:
-        return _from_dict(cls, dict(data), "steer model config")
+        return config_from_dict(cls, data, "steer model config", error=TrainError)
 
 
 @dataclass(frozen=True, slots=True)
@@ -182,10 +183,10 @@ class SteerTrainConfig:
             raise TrainError(
                 f"steer train config: val_fraction must lie in [0, 1), got {self.val_fraction}"
             )
-        _check_choice("loss", self.loss, LOSSES)
-        _check_choice("split", self.split, STEER_SPLITS)
-        _check_choice("precision", self.precision, get_args(Precision))
-        _check_choice("device", self.device, get_args(DeviceName))
+        check_choice("loss", self.loss, LOSSES, error=TrainError)
+        check_choice("split", self.split, STEER_SPLITS, error=TrainError)
+        check_choice("precision", self.precision, get_args(Precision), error=TrainError)
+        check_choice("device", self.device, get_args(DeviceName), error=TrainError)
 
     def to_dict(self) -> dict[str, Any]:
         data = dataclasses.asdict(self)
@@ -197,7 +198,7 @@ class SteerTrainConfig:
         data = dict(data)
         if isinstance(data.get("model"), dict):
             data["model"] = SteerModelConfig.from_dict(data["model"])
-        return _from_dict(cls, data, "steer train config")
+        return config_from_dict(cls, data, "steer train config", error=TrainError)
 
 
 @dataclass(frozen=True, slots=True)

@@ -24,11 +24,11 @@ Three groups:
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass, field
 from enum import StrEnum
 from typing import TYPE_CHECKING, Any, Final
 
+from drivelog.config_dict import enum_choice, typed_fields
 from drivelog.contracts.drive_log import DEFAULT_JPEG_QUALITY
 from drivelog.errors import SimulateError
 
@@ -163,7 +163,8 @@ class Perturbations:
     def __post_init__(self) -> None:
         lighting: object = self.lighting
         if not isinstance(lighting, Lighting):  # given as text: the enum (frozen: set it once)
-            object.__setattr__(self, "lighting", _lighting(lighting))
+            lighting = enum_choice(Lighting, "lighting", lighting, error=SimulateError)
+            object.__setattr__(self, "lighting", lighting)
 
     def problems(self) -> list[str]:
         found = []
@@ -260,72 +261,13 @@ class SimConfig:
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> SimConfig:
         """Strict inverse of `to_dict`; missing keys take their defaults."""
-        values = _typed_fields(cls, data, "simulator config")
+        values = typed_fields(cls, data, "simulator config", error=SimulateError)
         if "variation" in values:
             values["variation"] = Variation(
-                **_typed_fields(Variation, values["variation"], "variation")
+                **typed_fields(Variation, values["variation"], "variation", error=SimulateError)
             )
         if "perturb" in values:
             values["perturb"] = Perturbations(
-                **_typed_fields(Perturbations, values["perturb"], "perturb")
+                **typed_fields(Perturbations, values["perturb"], "perturb", error=SimulateError)
             )
         return cls(**values)
-
-
-def _lighting(value: object) -> Lighting:
-    try:
-        return Lighting(str(value))
-    except ValueError as err:
-        choices = ", ".join(c.value for c in Lighting)
-        raise SimulateError(f"lighting must be one of {choices}, got {value!r}") from err
-
-
-def _typed_fields(cls: type[Any], data: object, what: str) -> dict[str, Any]:
-    if not hasattr(data, "keys") or not hasattr(data, "items"):
-        raise SimulateError(f"{what} must be a mapping, got {type(data).__name__}")
-    default = cls()
-    names = [f.name for f in dataclasses.fields(cls)]
-    unknown = sorted(set(data.keys()) - set(names))
-    if unknown:
-        raise SimulateError(
-            f"{what}: unknown key(s) {', '.join(map(str, unknown))}; "
-            f"known keys are {', '.join(names)}"
-        )
-    return {name: _typed(what, name, value, getattr(default, name)) for name, value in data.items()}
-
-
-def _typed(what: str, name: str, value: Any, default: Any) -> Any:  # noqa: PLR0911 - a type each
-    wrong = SimulateError(
-        f"{what} {name} = {value!r} should be {type(default).__name__} (default {default!r})"
-    )
-    if isinstance(default, Lighting):
-        if not isinstance(value, str):
-            raise wrong
-        return _lighting(value)
-    if isinstance(default, Variation | Perturbations):
-        return value  # checked by the caller
-    if isinstance(default, str):
-        if not isinstance(value, str):
-            raise wrong
-        return value
-    if isinstance(default, tuple):
-        if not isinstance(value, list | tuple) or len(value) != len(default):
-            raise wrong
-        return tuple(_typed(what, name, v, d) for v, d in zip(value, default, strict=True))
-    if isinstance(default, bool):
-        if not isinstance(value, bool):
-            raise wrong
-        return value
-    if isinstance(default, int):
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise wrong
-        return value
-    if isinstance(default, float):
-        if (
-            isinstance(value, bool)
-            or not isinstance(value, int | float)
-            or not math.isfinite(value)
-        ):
-            raise wrong
-        return float(value)
-    raise wrong  # pragma: no cover - every field has one of the types above
