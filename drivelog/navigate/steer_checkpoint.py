@@ -20,18 +20,21 @@ read back with ``torch.load(..., weights_only=True)``::
 
 from __future__ import annotations
 
-import pickle
-import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Final
 
 from drivelog import __version__
 from drivelog.errors import TrainError
-from drivelog.io.atomic import atomic_path
 from drivelog.navigate.config import SteerModelConfig, SteerTrainConfig
 from drivelog.train.checkpoint import CHECKPOINT_FORMAT as MCN_CHECKPOINT_FORMAT
-from drivelog.train.checkpoint import config_differences
+from drivelog.train.checkpoint import (
+    check_format_version,
+    config_differences,
+    load_payload,
+    load_weights,
+    save_payload,
+)
 
 if TYPE_CHECKING:
     from drivelog.navigate.steer_model import SteerNet
@@ -94,9 +97,7 @@ def save_steer_checkpoint(
         "task_frames": list(task_frames or []),
         "dataset": dataset or {},
     }
-    with atomic_path(Path(path)) as tmp:
-        torch.save(payload, tmp)
-    return Path(path)
+    return save_payload(path, payload)
 
 
 def load_steer_checkpoint(path: Path, *, expect: SteerModelConfig | None = None) -> SteerCheckpoint:
@@ -106,21 +107,10 @@ def load_steer_checkpoint(path: Path, *, expect: SteerModelConfig | None = None)
     checkpoint (an MCN checkpoint is named as such) or holds code, another format version, or
     (with ``expect``) each differing field.
     """
-    import torch
-
     path = Path(path)
-    if not path.is_file():
-        raise TrainError(
-            f"{path}: no such steering checkpoint; train one with `drivelog train steer`"
-        )
-    try:
-        data = torch.load(path, map_location="cpu", weights_only=True)
-    except (pickle.UnpicklingError, zipfile.BadZipFile, RuntimeError, EOFError) as err:
-        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
-        raise TrainError(
-            f"{path}: not a loadable drivelog checkpoint (it must hold data only, loaded with "
-            f"weights_only=True): {first}"
-        ) from err
+    data = load_payload(
+        path, missing="no such steering checkpoint; train one with `drivelog train steer`"
+    )
     found = data.get("format") if isinstance(data, dict) else type(data).__name__
     if found == MCN_CHECKPOINT_FORMAT:
         raise TrainError(
@@ -132,13 +122,7 @@ def load_steer_checkpoint(path: Path, *, expect: SteerModelConfig | None = None)
             f"{path}: not a drivelog steering checkpoint (format {found!r}, expected "
             f"{STEER_CHECKPOINT_FORMAT!r})"
         )
-    version = data.get("format_version")
-    if version != STEER_CHECKPOINT_FORMAT_VERSION:
-        raise TrainError(
-            f"{path}: steering checkpoint format version {version} is not supported (this "
-            f"drivelog reads version {STEER_CHECKPOINT_FORMAT_VERSION}); retrain with this "
-            f"drivelog or use the version that wrote it ({data.get('drivelog_version')})"
-        )
+    check_format_version(path, data, STEER_CHECKPOINT_FORMAT_VERSION, what="steering checkpoint")
     try:
         checkpoint = SteerCheckpoint(
             path=path,
@@ -172,14 +156,7 @@ def restore_steer_model(checkpoint: SteerCheckpoint) -> SteerNet:
     from drivelog.navigate.steer_model import SteerNet
 
     model = SteerNet(checkpoint.model_config)
-    try:
-        model.load_state_dict(checkpoint.model_state, strict=True)
-    except RuntimeError as err:
-        first = str(err).strip().splitlines()[0]
-        raise TrainError(
-            f"{checkpoint.path}: weights do not fit the steering model config they were saved "
-            f"with: {first}; the file is damaged, retrain"
-        ) from err
+    load_weights(model, checkpoint.model_state, path=checkpoint.path, what="steering model config")
     return model.eval()
 
 

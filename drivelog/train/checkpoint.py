@@ -16,6 +16,9 @@ A checkpoint is ``torch.save`` of a plain dict, written atomically and read back
     metrics            one dict per validated epoch (EpochMetrics.to_dict())
     best               {"epoch", "val_loss"} of the best checkpoint so far, or {}
     classes            the naive classifier's section-end classes ("course/section"), else []
+
+The steering checkpoints (`drivelog.navigate.steer_checkpoint`) are written and read the same way,
+through `save_payload`, `load_payload`, `check_format_version` and `load_weights`.
 """
 
 from __future__ import annotations
@@ -67,7 +70,6 @@ def save_checkpoint(
     classes: list[str] | None = None,
 ) -> Path:
     """Write a checkpoint atomically (a crash never leaves a file that looks valid)."""
-    import torch
 
     train = train_config.to_dict()
     train.pop("model", None)
@@ -84,9 +86,58 @@ def save_checkpoint(
         "best": best or {},
         "classes": classes or [],
     }
+    return save_payload(path, payload)
+
+
+def save_payload(path: Path, payload: dict[str, Any]) -> Path:
+    """``torch.save`` a checkpoint's dict atomically (a crash never leaves a file that looks
+    valid); returns the path."""
+    import torch
+
     with atomic_path(Path(path)) as tmp:
         torch.save(payload, tmp)
     return Path(path)
+
+
+def load_payload(path: Path, *, missing: str) -> Any:
+    """What ``torch.load(path, weights_only=True)`` reads (data only, never code); `TrainError`
+    ``PATH: missing`` where there is no file, and one naming the cause where it does not load."""
+    import torch
+
+    path = Path(path)
+    if not path.is_file():
+        raise TrainError(f"{path}: {missing}")
+    try:
+        return torch.load(path, map_location="cpu", weights_only=True)
+    except (pickle.UnpicklingError, zipfile.BadZipFile, RuntimeError, EOFError) as err:
+        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        raise TrainError(
+            f"{path}: not a loadable drivelog checkpoint (it must hold data only, loaded with "
+            f"weights_only=True): {first}"
+        ) from err
+
+
+def check_format_version(path: Path, data: dict[str, Any], version: int, *, what: str) -> None:
+    """`TrainError` unless the checkpoint dict ``data`` is of format version ``version``."""
+    found = data.get("format_version")
+    if found != version:
+        raise TrainError(
+            f"{path}: {what} format version {found} is not supported (this drivelog reads "
+            f"version {version}); retrain with this drivelog or use the drivelog version that "
+            f"wrote it ({data.get('drivelog_version')})"
+        )
+
+
+def load_weights(model: Any, state: dict[str, Any], *, path: Path, what: str) -> None:
+    """``model.load_state_dict(state, strict=True)``; weights that do not fit are `TrainError`."""
+    try:
+        model.load_state_dict(state, strict=True)
+    except RuntimeError as err:
+        first = str(err).strip().splitlines()[0]
+        raise TrainError(
+            f"{path}: weights do not fit the {what} they were saved with: {first}; the file is "
+            "damaged, retrain"
+        ) from err
 
 
 def load_checkpoint(path: Path, *, expect: MCNConfig | None = None) -> Checkpoint:
@@ -95,32 +146,15 @@ def load_checkpoint(path: Path, *, expect: MCNConfig | None = None) -> Checkpoin
     Raises `TrainError` naming the problem: a missing file, a file that is not a drivelog
     checkpoint or holds code, another format version, or (with ``expect``) each differing field.
     """
-    import torch
-
     path = Path(path)
-    if not path.is_file():
-        raise TrainError(f"{path}: no such checkpoint; train one with `drivelog train`")
-    try:
-        data = torch.load(path, map_location="cpu", weights_only=True)
-    except (pickle.UnpicklingError, zipfile.BadZipFile, RuntimeError, EOFError) as err:
-        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
-        raise TrainError(
-            f"{path}: not a loadable drivelog checkpoint (it must hold data only, loaded with "
-            f"weights_only=True): {first}"
-        ) from err
+    data = load_payload(path, missing="no such checkpoint; train one with `drivelog train`")
     if not isinstance(data, dict) or data.get("format") != CHECKPOINT_FORMAT:
         found = data.get("format") if isinstance(data, dict) else type(data).__name__
         raise TrainError(
             f"{path}: not a drivelog MCN checkpoint (format {found!r}, expected "
             f"{CHECKPOINT_FORMAT!r})"
         )
-    version = data.get("format_version")
-    if version != CHECKPOINT_FORMAT_VERSION:
-        raise TrainError(
-            f"{path}: checkpoint format version {version} is not supported (this drivelog reads "
-            f"version {CHECKPOINT_FORMAT_VERSION}); retrain with this drivelog or use the "
-            f"drivelog version that wrote it ({data.get('drivelog_version')})"
-        )
+    check_format_version(path, data, CHECKPOINT_FORMAT_VERSION, what="checkpoint")
     try:
         model_config = MCNConfig.from_dict(data["model_config"])
         checkpoint = Checkpoint(
@@ -170,12 +204,5 @@ def restore_model(checkpoint: Checkpoint) -> MCN:
     from drivelog.train.model import MCN
 
     model = MCN(checkpoint.model_config)
-    try:
-        model.load_state_dict(checkpoint.model_state, strict=True)
-    except RuntimeError as err:
-        first = str(err).strip().splitlines()[0]
-        raise TrainError(
-            f"{checkpoint.path}: weights do not fit the model config they were saved with: "
-            f"{first}; the file is damaged, retrain"
-        ) from err
+    load_weights(model, checkpoint.model_state, path=checkpoint.path, what="model config")
     return model.eval()
