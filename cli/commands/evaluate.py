@@ -8,6 +8,8 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
+from cli.options import Quiet
+
 if TYPE_CHECKING:
     from drivelog.io.memory import Memory
     from drivelog.train.eval_table import EvalTable
@@ -61,7 +63,6 @@ _METRIC = "The metric (SPEC §8; the defaults are the paper's)"
 # checks that they agree).
 METRIC_DEFAULTS = {"end_frames": 15, "buffer_frames": 15, "trigger_frames": 5}
 
-Quiet = Annotated[bool, typer.Option("--quiet", "-q", help="No progress bars.")]
 DatasetOption = Annotated[
     Path | None,
     typer.Option(

@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
+from cli.options import Quiet
 from drivelog.contracts.drive_log import CHUNK_COMPRESSIONS, DEFAULT_JPEG_QUALITY
 from drivelog.ingest.config import (
     DEFAULT_REORDER_WINDOW_S,
@@ -222,7 +223,7 @@ def ingest_command(  # noqa: PLR0917 - typer maps every flag to an argument
     jobs: Annotated[
         int, typer.Option("--jobs", "-j", help="Sources ingested at once (processes).", min=1)
     ] = 1,
-    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bars.")] = False,
+    quiet: Quiet = False,
 ) -> None:
     from cli.progress import RichProgress
     from drivelog.ingest.convert import ingest_sources

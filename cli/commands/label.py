@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
+from cli.options import Quiet
 from drivelog.label.config import Calibration, LabelConfig
 
 if TYPE_CHECKING:
@@ -219,7 +220,7 @@ def label(  # noqa: PLR0917 - typer maps every flag to an argument
             ),
         ),
     ] = False,
-    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bars.")] = False,
+    quiet: Quiet = False,
 ) -> None:
     """Label drive logs into a dataset (help text: `LABEL_HELP`)."""
     from cli.progress import RichProgress

@@ -14,14 +14,27 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
+from cli.options import (
+    TRAINING_PANEL,
+    ChannelsLast,
+    Device,
+    DeviceName,
+    KeepFreedMemory,
+    LearningRate,
+    MaxSteps,
+    Precision,
+    PrecisionName,
+    Quiet,
+    Threads,
+    WeightDecay,
+)
+
 if TYPE_CHECKING:
     from drivelog.navigate.repeat import RepeatResult
     from drivelog.navigate.steer_training import SteerTrainResult
 
 _MODEL = "Model (SPEC §9)"
-_TRAIN = "Training"
 _DATA = "Data"
-_SPEED = "Speed"
 
 STEER_HELP = (
     "Train the task networks (SPEC §9): one steering regressor per task (left, right, straight) "
@@ -84,18 +97,6 @@ class SplitName(StrEnum):
     RUN = "run"
     COURSE = "course"
     BLOCK = "block"
-
-
-class PrecisionName(StrEnum):
-    AUTO = "auto"
-    BF16 = "bf16"
-    FP32 = "fp32"
-
-
-class DeviceName(StrEnum):
-    AUTO = "auto"
-    CPU = "cpu"
-    CUDA = "cuda"
 
 
 # `SteerModelConfig` / `SteerTrainConfig` defaults, written out so that `drivelog --help` imports
@@ -167,27 +168,23 @@ def train_steer_command(  # noqa: PLR0917 - typer maps every flag to an argument
         int, typer.Option(help="Units of the head's hidden layer.", min=1, rich_help_panel=_MODEL)
     ] = STEER_DEFAULTS["hidden"],
     epochs: Annotated[
-        int, typer.Option(help="Passes over the training frames.", min=1, rich_help_panel=_TRAIN)
+        int,
+        typer.Option(
+            help="Passes over the training frames.", min=1, rich_help_panel=TRAINING_PANEL
+        ),
     ] = STEER_DEFAULTS["epochs"],
-    max_steps: Annotated[
-        int | None,
-        typer.Option(help="Stop after this many optimizer steps in all.", rich_help_panel=_TRAIN),
-    ] = None,
+    max_steps: MaxSteps = None,
     batch_size: Annotated[
-        int, typer.Option(help="Frames per optimizer step.", min=1, rich_help_panel=_TRAIN)
+        int, typer.Option(help="Frames per optimizer step.", min=1, rich_help_panel=TRAINING_PANEL)
     ] = STEER_DEFAULTS["batch_size"],
-    learning_rate: Annotated[
-        float, typer.Option("--lr", help="Adam's learning rate.", rich_help_panel=_TRAIN)
-    ] = STEER_FLOAT_DEFAULTS["learning_rate"],
-    weight_decay: Annotated[
-        float, typer.Option(help="Adam's weight decay.", rich_help_panel=_TRAIN)
-    ] = STEER_FLOAT_DEFAULTS["weight_decay"],
+    learning_rate: LearningRate = STEER_FLOAT_DEFAULTS["learning_rate"],
+    weight_decay: WeightDecay = STEER_FLOAT_DEFAULTS["weight_decay"],
     loss: Annotated[
         LossName,
         typer.Option(
             help="mse, l1 (= the reported MAE) or huber (delta 10 on the -100..100 scale).",
             case_sensitive=False,
-            rich_help_panel=_TRAIN,
+            rich_help_panel=TRAINING_PANEL,
         ),
     ] = LossName.MSE,
     balance_tasks: Annotated[
@@ -195,13 +192,13 @@ def train_steer_command(  # noqa: PLR0917 - typer maps every flag to an argument
         typer.Option(
             "--balance-tasks/--no-balance-tasks",
             help="Equally many frames of every task in each batch.",
-            rich_help_panel=_TRAIN,
+            rich_help_panel=TRAINING_PANEL,
         ),
     ] = True,
     seed: Annotated[
         int,
         typer.Option(
-            help="Seeds the weights, the split and the batch order.", rich_help_panel=_TRAIN
+            help="Seeds the weights, the split and the batch order.", rich_help_panel=TRAINING_PANEL
         ),
     ] = STEER_DEFAULTS["seed"],
     split: Annotated[
@@ -245,31 +242,13 @@ def train_steer_command(  # noqa: PLR0917 - typer maps every flag to an argument
             rich_help_panel=_DATA,
         ),
     ] = True,
-    device: Annotated[
-        DeviceName,
-        typer.Option(help="cpu, cuda, or auto (CUDA when present).", rich_help_panel=_SPEED),
-    ] = DeviceName.AUTO,
-    precision: Annotated[
-        PrecisionName,
-        typer.Option(
-            help="Training arithmetic: bf16, fp32, or auto (bf16 where native).",
-            rich_help_panel=_SPEED,
-        ),
-    ] = PrecisionName.AUTO,
-    channels_last: Annotated[
-        bool,
-        typer.Option(
-            "--channels-last/--no-channels-last",
-            help="Channels-last convolutions.",
-            rich_help_panel=_SPEED,
-        ),
-    ] = True,
-    threads: Annotated[
-        int | None,
-        typer.Option(help="torch CPU threads (default: one per core).", rich_help_panel=_SPEED),
-    ] = None,
+    device: Device = DeviceName.AUTO,
+    precision: Precision = PrecisionName.AUTO,
+    channels_last: ChannelsLast = True,
+    threads: Threads = None,
+    keep_freed_memory: KeepFreedMemory = True,
     as_json: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
-    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bars.")] = False,
+    quiet: Quiet = False,
 ) -> None:
     """Train the task networks (help text: `STEER_HELP`)."""
     from cli.progress import RichProgress, stdout
@@ -310,6 +289,7 @@ def train_steer_command(  # noqa: PLR0917 - typer maps every flag to an argument
         device=device.value,
         threads=threads,
         seed=seed,
+        keep_freed_memory=keep_freed_memory,
     )
     result = train_steer(dataset, output, config, progress=RichProgress(quiet=quiet or as_json))
     if as_json:
@@ -443,7 +423,7 @@ def repeat(  # noqa: PLR0917 - typer maps every flag to an argument
         int, typer.Option(help="torch CPU threads (the vehicle's budget: 1).", min=1)
     ] = 1,
     as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
-    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bars.")] = False,
+    quiet: Quiet = False,
 ) -> None:
     from cli.progress import RichProgress, stdout
     from drivelog.navigate.config import NavigatorConfig

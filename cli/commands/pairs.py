@@ -9,6 +9,7 @@ from typing import Annotated
 import typer
 
 from cli.app import DefaultCommandGroup
+from cli.options import Quiet
 from drivelog.pairs.config import PairsConfig
 
 
@@ -154,7 +155,7 @@ def build(  # noqa: PLR0917 - typer maps every flag to an argument
             rich_help_panel=_FRAMES,
         ),
     ] = "local",
-    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bars.")] = False,
+    quiet: Quiet = False,
 ) -> None:
     """Build frame shards and pair shards for training; a rerun resumes.
 

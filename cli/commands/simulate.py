@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
+from cli.options import Quiet
 from drivelog.errors import SimulateError
 from drivelog.simulate.config import Lighting, Perturbations, SimConfig
 from drivelog.simulate.worlds import WORLDS
@@ -191,7 +192,7 @@ def simulate(  # noqa: PLR0917 - typer maps every flag to an argument
     jobs: Annotated[
         int, typer.Option("--jobs", "-j", help="Runs simulated at once (one core each).")
     ] = 1,
-    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+    quiet: Quiet = False,
 ) -> None:
     """Simulate drives (help text: `SIMULATE_HELP`)."""
     from cli.progress import RichProgress

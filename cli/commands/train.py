@@ -13,6 +13,21 @@ from typing import TYPE_CHECKING, Annotated
 import typer
 
 from cli.app import DefaultCommandGroup
+from cli.options import (
+    SPEED_PANEL,
+    TRAINING_PANEL,
+    ChannelsLast,
+    Device,
+    DeviceName,
+    KeepFreedMemory,
+    LearningRate,
+    MaxSteps,
+    Precision,
+    PrecisionName,
+    Quiet,
+    Threads,
+    WeightDecay,
+)
 from drivelog.train.config import TrainConfig, model_preset
 
 if TYPE_CHECKING:
@@ -20,8 +35,6 @@ if TYPE_CHECKING:
 
 _D = TrainConfig()
 _MODEL = "Model (SPEC §6; defaults: the preset's)"
-_TRAIN = "Training"
-_SPEED = "Speed (defaults verified against fp32 with bench/train.py)"
 
 TRAIN_HELP = (
     "Train section-end detectors. Without a subcommand, `drivelog train DATASET -o RUN` "
@@ -42,7 +55,8 @@ MCN_HELP = (
     "preset, e.g. --layers 5 or --memory l2cross.\n\n"
     "Speed: bf16 autocast where the CPU has native bf16 (--precision auto), channels-last "
     "convolutions, and glibc told to keep freed memory (the runtime form of "
-    "GLIBC_TUNABLES=glibc.malloc.mmap_max=0:glibc.malloc.trim_threshold=68719476736).\n\n"
+    "GLIBC_TUNABLES=glibc.malloc.mmap_max=0:glibc.malloc.trim_threshold=68719476736); these "
+    "defaults are verified against fp32 with bench/train.py.\n\n"
     "Examples:\n\n"
     "drivelog train dataset -o runs/mcn\n\n"
     "drivelog train dataset -o runs/mcn --max-minutes 10\n\n"
@@ -64,18 +78,6 @@ class ModelName(StrEnum):
     REM_MEM = "remMEM"
     REM_DIF = "remDIF"
     NAIVE = "naive"
-
-
-class PrecisionName(StrEnum):
-    AUTO = "auto"
-    BF16 = "bf16"
-    FP32 = "fp32"
-
-
-class DeviceName(StrEnum):
-    AUTO = "auto"
-    CPU = "cpu"
-    CUDA = "cuda"
 
 
 class TrainGroup(DefaultCommandGroup):
@@ -154,39 +156,35 @@ def train_mcn_command(  # noqa: PLR0917 - typer maps every flag to an argument
         int | None, typer.Option(help="Transformer attention heads.", rich_help_panel=_MODEL)
     ] = None,
     epochs: Annotated[
-        int, typer.Option(help="Passes over the training pairs.", rich_help_panel=_TRAIN)
+        int, typer.Option(help="Passes over the training pairs.", rich_help_panel=TRAINING_PANEL)
     ] = _D.epochs,
-    max_steps: Annotated[
-        int | None,
-        typer.Option(help="Stop after this many optimizer steps in all.", rich_help_panel=_TRAIN),
-    ] = None,
+    max_steps: MaxSteps = None,
     max_minutes: Annotated[
         float | None,
         typer.Option(
             help="Stop training after this many minutes (this invocation), then validate.",
-            rich_help_panel=_TRAIN,
+            rich_help_panel=TRAINING_PANEL,
         ),
     ] = None,
     resume: Annotated[
         bool,
         typer.Option(
-            "--resume", help="Continue the run in --output from last.pt.", rich_help_panel=_TRAIN
+            "--resume",
+            help="Continue the run in --output from last.pt.",
+            rich_help_panel=TRAINING_PANEL,
         ),
     ] = False,
     seed: Annotated[
         int,
-        typer.Option(help="Seeds the weights and the batch order.", rich_help_panel=_TRAIN),
+        typer.Option(help="Seeds the weights and the batch order.", rich_help_panel=TRAINING_PANEL),
     ] = _D.seed,
-    learning_rate: Annotated[
-        float, typer.Option("--lr", help="Adam's learning rate.", rich_help_panel=_TRAIN)
-    ] = _D.learning_rate,
-    weight_decay: Annotated[
-        float, typer.Option(help="Adam's weight decay.", rich_help_panel=_TRAIN)
-    ] = _D.weight_decay,
+    learning_rate: LearningRate = _D.learning_rate,
+    weight_decay: WeightDecay = _D.weight_decay,
     val_batches: Annotated[
         int | None,
         typer.Option(
-            help="Validate on at most N section batches (default: all).", rich_help_panel=_TRAIN
+            help="Validate on at most N section batches (default: all).",
+            rich_help_panel=TRAINING_PANEL,
         ),
     ] = None,
     calibrate_threshold: Annotated[
@@ -194,47 +192,21 @@ def train_mcn_command(  # noqa: PLR0917 - typer maps every flag to an argument
         typer.Option(
             "--calibrate-threshold/--no-calibrate-threshold",
             help="Naive classifier: fit its cosine threshold on training pairs each epoch.",
-            rich_help_panel=_TRAIN,
+            rich_help_panel=TRAINING_PANEL,
         ),
     ] = _D.calibrate_threshold,
-    device: Annotated[
-        DeviceName,
-        typer.Option(help="cpu, cuda, or auto (CUDA when present).", rich_help_panel=_SPEED),
-    ] = DeviceName.AUTO,
-    precision: Annotated[
-        PrecisionName,
-        typer.Option(
-            help="Extractor arithmetic: bf16, fp32, or auto (bf16 where native).",
-            rich_help_panel=_SPEED,
-        ),
-    ] = PrecisionName.AUTO,
+    device: Device = DeviceName.AUTO,
+    precision: Precision = PrecisionName.AUTO,
     sections_per_step: Annotated[
         int,
         typer.Option(
-            help="Section batches (8 pairs each) per optimizer step.", rich_help_panel=_SPEED
+            help="Section batches (8 pairs each) per optimizer step.", rich_help_panel=SPEED_PANEL
         ),
     ] = _D.sections_per_step,
-    channels_last: Annotated[
-        bool,
-        typer.Option(
-            "--channels-last/--no-channels-last",
-            help="Channels-last convolutions.",
-            rich_help_panel=_SPEED,
-        ),
-    ] = _D.channels_last,
-    threads: Annotated[
-        int | None,
-        typer.Option(help="torch CPU threads (default: one per core).", rich_help_panel=_SPEED),
-    ] = None,
-    keep_freed_memory: Annotated[
-        bool,
-        typer.Option(
-            "--keep-freed-memory/--no-keep-freed-memory",
-            help="Let glibc keep freed memory for reuse (faster; the process keeps its peak).",
-            rich_help_panel=_SPEED,
-        ),
-    ] = _D.keep_freed_memory,
-    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bars.")] = False,
+    channels_last: ChannelsLast = _D.channels_last,
+    threads: Threads = None,
+    keep_freed_memory: KeepFreedMemory = _D.keep_freed_memory,
+    quiet: Quiet = False,
 ) -> None:
     """Train the MCN (help text: `MCN_HELP`)."""
     from cli.progress import RichProgress
