@@ -28,10 +28,7 @@ one is `drivelog.allocator`'s.
 
 from __future__ import annotations
 
-import csv
 import dataclasses
-import io
-import json
 import math
 import time
 from collections.abc import Iterator
@@ -43,7 +40,7 @@ import numpy as np
 
 from drivelog.allocator import keep_freed_memory
 from drivelog.errors import TrainError
-from drivelog.io.atomic import atomic_open, atomic_path, write_json_atomic
+from drivelog.io.atomic import write_json_atomic
 from drivelog.navigate.config import STEERING_SCALE, TASKS, SteerModelConfig, SteerTrainConfig
 from drivelog.navigate.steer_checkpoint import save_steer_checkpoint
 from drivelog.navigate.steer_data import SteerSamples, load_samples, mirror_frames
@@ -56,12 +53,13 @@ from drivelog.train.training import (
     EPOCH_CHECKPOINT,
     LAST_NAME,
     LOG_EVERY_STEPS,
-    METRICS_CSV,
-    METRICS_JSONL,
     EpochTiming,
+    curve_figure,
     epoch_seed,
+    epoch_timing,
     resolve_device,
     resolve_precision,
+    write_metrics_log,
 )
 
 if TYPE_CHECKING:
@@ -157,10 +155,7 @@ class SteerTrainResult:
 
     def timing(self, metrics: SteerEpochMetrics) -> EpochTiming | None:
         """The timing of an epoch of `epochs` (None when it was not kept)."""
-        for timing in self.timings:
-            if (timing.epoch, timing.step) == (metrics.epoch, metrics.step):
-                return timing
-        return None
+        return epoch_timing(self.timings, metrics.epoch, metrics.step)
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -537,37 +532,12 @@ def _epoch_line(m: SteerEpochMetrics, timing: EpochTiming, baseline: MaeReport) 
 
 def write_steer_metrics(out_dir: Path, log: list[dict[str, Any]], baseline: MaeReport) -> None:
     """``metrics.jsonl`` (every record), ``metrics.csv`` (epochs) and ``training-curve.png``."""
-    with atomic_open(out_dir / METRICS_JSONL, "w") as handle:
-        for record in log:
-            handle.write(json.dumps(record, sort_keys=True) + "\n")
-    names = epoch_fields()
-    buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, fieldnames=names, lineterminator="\n")
-    writer.writeheader()
-    for record in log:
-        if record["kind"] == "epoch":
-            writer.writerow({k: record.get(k) for k in names})
-    with atomic_open(out_dir / METRICS_CSV, "w") as handle:
-        handle.write(buffer.getvalue())
+    write_metrics_log(out_dir, log, epoch_fields())
     plot_steer_curve(out_dir / CURVE_PNG, log, baseline)
 
 
 def plot_steer_curve(path: Path, log: list[dict[str, Any]], baseline: MaeReport) -> None:
     """Loss over the steps; validation MAE overall and per task, the baseline dashed."""
-    import matplotlib as mpl
-
-    mpl.use("Agg")
-    import matplotlib.pyplot as plt
-
-    steps = [r for r in log if r["kind"] == "step"]
-    epochs = [r for r in log if r["kind"] == "epoch"]
-    figure, (left, right) = plt.subplots(1, 2, figsize=(10, 4), constrained_layout=True)
-    if steps:
-        left.plot([r["step"] for r in steps], [r["loss"] for r in steps], label="train (steps)")
-    left.plot(
-        [r["step"] for r in epochs], [r["train_loss"] for r in epochs], "o-", label="train (epoch)"
-    )
-    left.set(xlabel="optimizer step", ylabel="loss (normalised steering)", title="loss")
     colours = {
         "val": "black",
         **dict(zip(map(str, TASKS), ("#1b9e77", "#d95f02", "#7570b3"), strict=True)),
@@ -575,29 +545,24 @@ def plot_steer_curve(path: Path, log: list[dict[str, Any]], baseline: MaeReport)
     series = [("val", "val_mae", baseline.mae)] + [
         (str(t), f"val_mae_{t}", b) for t, b in zip(TASKS, baseline.per_task, strict=True)
     ]
-    for name, key, base in series:
-        points = [r for r in epochs if r.get(key) is not None]
-        if not points:
-            continue
-        label = "all frames" if name == "val" else name
-        right.plot(
-            [r["step"] for r in points],
-            [r[key] for r in points],
-            "o-",
-            label=label,
-            color=colours[name],
+    loss = "loss (normalised steering)"
+    with curve_figure(path, log, loss=loss) as (_, right, epochs):
+        for name, key, base in series:
+            points = [r for r in epochs if r.get(key) is not None]
+            if not points:
+                continue
+            label = "all frames" if name == "val" else name
+            right.plot(
+                [r["step"] for r in points],
+                [r[key] for r in points],
+                "o-",
+                label=label,
+                color=colours[name],
+            )
+            if base is not None:
+                right.axhline(base, ls="--", lw=1, color=colours[name], alpha=0.7)
+        right.set(
+            xlabel="optimizer step",
+            ylabel="MAE, steering -100..100",
+            title="validation MAE (dashed: each task's mean steering)",
         )
-        if base is not None:
-            right.axhline(base, ls="--", lw=1, color=colours[name], alpha=0.7)
-    right.set(
-        xlabel="optimizer step",
-        ylabel="MAE, steering -100..100",
-        title="validation MAE (dashed: each task's mean steering)",
-    )
-    for axes in (left, right):
-        axes.grid(alpha=0.3)
-        if axes.get_legend_handles_labels()[0]:
-            axes.legend()
-    with atomic_path(path) as tmp:
-        figure.savefig(tmp, format="png", dpi=100, metadata={"Software": None})
-    plt.close(figure)

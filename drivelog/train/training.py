@@ -40,6 +40,7 @@ import json
 import math
 import time
 from collections.abc import Iterable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Final, Protocol, TypeVar
@@ -147,10 +148,12 @@ class TrainResult:
 
     def timing(self, metrics: EpochMetrics) -> EpochTiming | None:
         """The timing of an epoch of `epochs` (None when it was not kept)."""
-        for timing in self.timings:
-            if (timing.epoch, timing.step) == (metrics.epoch, metrics.step):
-                return timing
-        return None
+        return epoch_timing(self.timings, metrics.epoch, metrics.step)
+
+
+def epoch_timing(timings: Iterable[EpochTiming], epoch: int, step: int) -> EpochTiming | None:
+    """The timing of the epoch validated at (``epoch``, ``step``), or None when it was not kept."""
+    return next((t for t in timings if (t.epoch, t.step) == (epoch, step)), None)
 
 
 # --- pure helpers ----------------------------------------------------------------------------
@@ -852,23 +855,35 @@ def _earlier_timings(out_dir: Path) -> list[dict[str, Any]]:
 
 def write_metrics(out_dir: Path, log: list[dict[str, Any]]) -> None:
     """``metrics.jsonl`` (every record), ``metrics.csv`` (epochs) and ``training-curve.png``."""
-    with atomic_open(out_dir / METRICS_JSONL, "w") as handle:
-        for record in log:
-            handle.write(json.dumps(record, sort_keys=True) + "\n")
-    epochs = [r for r in log if r["kind"] == "epoch"]
-    names = [f.name for f in dataclasses.fields(EpochMetrics)]
-    buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, fieldnames=names, lineterminator="\n")
-    writer.writeheader()
-    for record in epochs:
-        writer.writerow({k: record.get(k) for k in names})
-    with atomic_open(out_dir / METRICS_CSV, "w") as handle:
-        handle.write(buffer.getvalue())
+    write_metrics_log(out_dir, log, [f.name for f in dataclasses.fields(EpochMetrics)])
     plot_training_curve(out_dir / CURVE_PNG, log)
 
 
-def plot_training_curve(path: Path, log: list[dict[str, Any]]) -> None:
-    """Loss (training steps and validation) and validation accuracy / AUROC over the steps."""
+def write_metrics_log(out_dir: Path, log: list[dict[str, Any]], columns: Sequence[str]) -> None:
+    """``metrics.jsonl``: every record of ``log``; ``metrics.csv``: the epoch records'
+    ``columns`` (the MCN's and the steering trainer's logs alike)."""
+    with atomic_open(out_dir / METRICS_JSONL, "w") as handle:
+        for record in log:
+            handle.write(json.dumps(record, sort_keys=True) + "\n")
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=list(columns), lineterminator="\n")
+    writer.writeheader()
+    for record in log:
+        if record["kind"] == "epoch":
+            writer.writerow({k: record.get(k) for k in columns})
+    with atomic_open(out_dir / METRICS_CSV, "w") as handle:
+        handle.write(buffer.getvalue())
+
+
+@contextmanager
+def curve_figure(
+    path: Path, log: list[dict[str, Any]], *, loss: str
+) -> Iterator[tuple[Any, Any, list[dict[str, Any]]]]:
+    """A two-panel training curve, written to ``path`` on exit (matplotlib Agg, PNG without a
+    Software stamp: the same log gives the same bytes). The left panel already holds the
+    training loss (each logged step and each epoch's mean; y label ``loss``); yields (left axes,
+    right axes, the log's epoch records) for the caller to draw the rest; then every panel gets
+    a grid and a legend."""
     import matplotlib as mpl
 
     mpl.use("Agg")
@@ -877,25 +892,37 @@ def plot_training_curve(path: Path, log: list[dict[str, Any]]) -> None:
     steps = [r for r in log if r["kind"] == "step"]
     epochs = [r for r in log if r["kind"] == "epoch"]
     figure, (left, right) = plt.subplots(1, 2, figsize=(10, 4), constrained_layout=True)
-    if steps:
-        left.plot([r["step"] for r in steps], [r["loss"] for r in steps], label="train (steps)")
-    left.plot(
-        [r["step"] for r in epochs], [r["train_loss"] for r in epochs], "o-", label="train (epoch)"
-    )
-    val = [r for r in epochs if r.get("val_loss") is not None]
-    if val:
-        left.plot([r["step"] for r in val], [r["val_loss"] for r in val], "s-", label="validation")
-        right.plot(
-            [r["step"] for r in val], [r["val_accuracy"] for r in val], "o-", label="val accuracy"
+    try:
+        if steps:
+            left.plot([r["step"] for r in steps], [r["loss"] for r in steps], label="train (steps)")
+        left.plot(
+            [r["step"] for r in epochs],
+            [r["train_loss"] for r in epochs],
+            "o-",
+            label="train (epoch)",
         )
-        auc = [r for r in val if r.get("val_auroc") is not None]
-        right.plot([r["step"] for r in auc], [r["val_auroc"] for r in auc], "s-", label="val AUROC")
-    left.set(xlabel="optimizer step", ylabel="binary cross-entropy", title="loss")
-    right.set(xlabel="optimizer step", ylim=(0.0, 1.02), title="validation")
-    for axes in (left, right):
-        axes.grid(alpha=0.3)
-        if axes.get_legend_handles_labels()[0]:
-            axes.legend()
-    with atomic_path(path) as tmp:
-        figure.savefig(tmp, format="png", dpi=100, metadata={"Software": None})
-    plt.close(figure)
+        left.set(xlabel="optimizer step", ylabel=loss, title="loss")
+        yield left, right, epochs
+        for axes in (left, right):
+            axes.grid(alpha=0.3)
+            if axes.get_legend_handles_labels()[0]:
+                axes.legend()
+        with atomic_path(path) as tmp:
+            figure.savefig(tmp, format="png", dpi=100, metadata={"Software": None})
+    finally:
+        plt.close(figure)
+
+
+def plot_training_curve(path: Path, log: list[dict[str, Any]]) -> None:
+    """Loss (training steps and validation) and validation accuracy / AUROC over the steps."""
+    with curve_figure(path, log, loss="binary cross-entropy") as (left, right, epochs):
+        val = [r for r in epochs if r.get("val_loss") is not None]
+        if val:
+            steps = [r["step"] for r in val]
+            left.plot(steps, [r["val_loss"] for r in val], "s-", label="validation")
+            right.plot(steps, [r["val_accuracy"] for r in val], "o-", label="val accuracy")
+            auc = [r for r in val if r.get("val_auroc") is not None]
+            right.plot(
+                [r["step"] for r in auc], [r["val_auroc"] for r in auc], "s-", label="val AUROC"
+            )
+        right.set(xlabel="optimizer step", ylim=(0.0, 1.02), title="validation")
