@@ -235,3 +235,34 @@ def choose_control(
         f"{source}: no {role} found (no stream or field name contains {word!r}); numbers found: "
         f"{_listing(every)}; name it with {flag} STREAM and {flag}-field FIELD"
     )
+
+
+def choose_controls(
+    fields_by_stream: Mapping[str, Sequence[str]],
+    mapping: TopicMapping,
+    *,
+    source: Path,
+    stream_name: Callable[[str], str] = str,
+    fields: bool = True,
+) -> tuple[ControlChoice, ControlChoice | None]:
+    """(steering, throttle or None): `choose_control` for both, from the mapping's streams
+    (passed through ``stream_name``) and, with ``fields``, its fields."""
+    steering = choose_control(
+        "steering",
+        fields_by_stream,
+        stream=stream_name(mapping.steering),
+        field=mapping.steering_field if fields else "",
+        source=source,
+        required=True,
+    )
+    if steering is None:  # required=True raises instead; this keeps the type checker sure
+        raise IngestError(f"{source}: no steering found")
+    throttle = choose_control(
+        "throttle",
+        fields_by_stream,
+        stream=stream_name(mapping.throttle),
+        field=mapping.throttle_field if fields else "",
+        source=source,
+        required=False,
+    )
+    return steering, throttle

@@ -91,6 +91,20 @@ class ReadReport:
         self.counts[role] = self.counts.get(role, 0) + n
 
 
+class ClosingSource:
+    """The context-manager part of `Source` for adapters: ``with`` calls `close`, which does
+    nothing unless the adapter holds a file open between reads (then it overrides `close`)."""
+
+    def close(self) -> None:
+        """Nothing stays open between reads."""
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
 class Source(Protocol):
     """An opened recording. Use as a context manager; `samples` may be iterated once."""
 

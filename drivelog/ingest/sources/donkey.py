@@ -27,12 +27,13 @@ from __future__ import annotations
 import json
 import re
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Final, Self
+from typing import TYPE_CHECKING, Any, Final
 
 from drivelog.contracts.drive_log import UNIT_CALIBRATION
 from drivelog.errors import IngestError
 from drivelog.ingest.mapping import ImageCandidate, as_number, choose_cameras
 from drivelog.ingest.source import (
+    ClosingSource,
     ControlSample,
     ImageSample,
     MissingImage,
@@ -69,7 +70,7 @@ def _read_lines(path: Path) -> list[str]:
         raise IngestError(f"{path}: not a text file ({err})") from err
 
 
-class DonkeySource:
+class DonkeySource(ClosingSource):
     """A Donkey tub (v1 or v2) opened for ingest."""
 
     def __init__(self, path: Path, config: IngestConfig, *, version: int) -> None:
@@ -264,15 +265,6 @@ class DonkeySource:
                 None if throttle is None else as_number(throttle, what=f"{what} throttle"),
             )
             counts["control"] = counts.get("control", 0) + 1
-
-    def close(self) -> None:
-        """Nothing stays open between reads."""
-
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
 
 def open_donkey_v1(path: Path, config: IngestConfig) -> DonkeySource:

@@ -32,14 +32,15 @@ from __future__ import annotations
 
 import re
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Final, Self
+from typing import TYPE_CHECKING, Any, Final
 
 import numpy as np
 
 from drivelog.contracts.drive_log import SteeringCalibration
 from drivelog.errors import ContractError, IngestError
-from drivelog.ingest.mapping import ImageCandidate, as_number, choose_cameras, choose_control
+from drivelog.ingest.mapping import ImageCandidate, as_number, choose_cameras, choose_controls
 from drivelog.ingest.source import (
+    ClosingSource,
     ControlSample,
     ImageSample,
     RawPixels,
@@ -77,7 +78,7 @@ def _text(value: Any) -> str:
     return str(value)
 
 
-class Hdf5Source:
+class Hdf5Source(ClosingSource):
     """An HDF5 recording opened for ingest."""
 
     def __init__(self, path: Path, config: IngestConfig) -> None:
@@ -132,24 +133,9 @@ class Hdf5Source:
                 keep_center=not self._config.drop_center,
             )
             self._image_sets = [images[n] for n in cameras.values()]
-        steering = choose_control(
-            "steering",
-            numbers,
-            stream=_absolute_name(mapping.steering),
-            field="",
-            source=self.path,
-            required=True,
+        steering, throttle = choose_controls(
+            numbers, mapping, source=self.path, stream_name=_absolute_name, fields=False
         )
-        throttle = choose_control(
-            "throttle",
-            numbers,
-            stream=_absolute_name(mapping.throttle),
-            field="",
-            source=self.path,
-            required=False,
-        )
-        if steering is None:  # required=True raises instead
-            raise IngestError(f"{self.path}: no steering found")
         self._steering = datasets[steering.stream]
         self._throttle = datasets[throttle.stream] if throttle is not None else None
         time_name = _absolute_name(mapping.time)
@@ -275,12 +261,6 @@ class Hdf5Source:
 
     def close(self) -> None:
         self._file.close()
-
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
 
 def _absolute_name(name: str) -> str:

@@ -20,7 +20,7 @@ import json
 import struct
 import zlib
 from pathlib import Path
-from typing import IO, TYPE_CHECKING, Any, Final, Self
+from typing import IO, TYPE_CHECKING, Any, Final
 
 from drivelog.contracts.drive_log import (
     CONTROL_SCHEMA_NAME,
@@ -33,7 +33,7 @@ from drivelog.ingest.mapping import (
     ImageCandidate,
     as_number,
     choose_cameras,
-    choose_control,
+    choose_controls,
     field_getter,
     numeric_fields,
 )
@@ -49,6 +49,7 @@ from drivelog.ingest.ros_messages import (
 )
 from drivelog.ingest.ros_types import camera_model_from_message, ros2_type_name, typestore_with
 from drivelog.ingest.source import (
+    ClosingSource,
     ControlSample,
     ImageSample,
     RawPixels,
@@ -78,7 +79,7 @@ def _read_errors() -> tuple[type[BaseException], ...]:
     return (McapError, struct.error, ValueError, EOFError, OSError, zlib.error, RuntimeError)
 
 
-class McapSource:
+class McapSource(ClosingSource):
     """An MCAP recording opened for ingest."""
 
     def __init__(self, path: Path, config: IngestConfig) -> None:
@@ -210,24 +211,7 @@ class McapSource:
                 except (ValueError, KeyError, TypeError, IngestError):
                     fields = []
             controls[topic] = fields
-        steering = choose_control(
-            "steering",
-            controls,
-            stream=mapping.steering,
-            field=mapping.steering_field,
-            source=self.path,
-            required=True,
-        )
-        throttle = choose_control(
-            "throttle",
-            controls,
-            stream=mapping.throttle,
-            field=mapping.throttle_field,
-            source=self.path,
-            required=False,
-        )
-        if steering is None:  # required=True raises instead; this keeps the type checker sure
-            raise IngestError(f"{self.path}: no steering found")
+        steering, throttle = choose_controls(controls, mapping, source=self.path)
         self._camera_topics = cameras
         self._steering = steering
         self._throttle = throttle
@@ -499,12 +483,6 @@ class McapSource:
 
     def close(self) -> None:
         self._stream.close()
-
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
 
 def _make_control_reader(

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import struct
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Final, Self
+from typing import TYPE_CHECKING, Any, Final
 
 from drivelog.errors import IngestError
 from drivelog.ingest.frames import normalise_format
@@ -23,7 +23,7 @@ from drivelog.ingest.mapping import (
     ImageCandidate,
     as_number,
     choose_cameras,
-    choose_control,
+    choose_controls,
     field_getter,
     numeric_fields,
 )
@@ -36,7 +36,14 @@ from drivelog.ingest.ros_messages import (
     read_raw_image,
 )
 from drivelog.ingest.ros_types import camera_model_from_message, default_typestore
-from drivelog.ingest.source import ControlSample, ImageSample, ReadReport, Sample, SourceLayout
+from drivelog.ingest.source import (
+    ClosingSource,
+    ControlSample,
+    ImageSample,
+    ReadReport,
+    Sample,
+    SourceLayout,
+)
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Iterator
@@ -84,7 +91,7 @@ def _stamp_ns(message: Any) -> int:
     return int(sec) * 1_000_000_000 + int(nanosec)
 
 
-class RosbagSource:
+class RosbagSource(ClosingSource):
     """A ROS 1 bag or ROS 2 bag folder opened for ingest."""
 
     def __init__(self, path: Path, config: IngestConfig, *, ros1: bool) -> None:
@@ -134,24 +141,7 @@ class RosbagSource:
         cameras = choose_cameras(
             images, mapping, source=self.path, keep_center=not config.drop_center
         )
-        steering = choose_control(
-            "steering",
-            controls,
-            stream=mapping.steering,
-            field=mapping.steering_field,
-            source=self.path,
-            required=True,
-        )
-        throttle = choose_control(
-            "throttle",
-            controls,
-            stream=mapping.throttle,
-            field=mapping.throttle_field,
-            source=self.path,
-            required=False,
-        )
-        if steering is None:  # required=True raises instead
-            raise IngestError(f"{self.path}: no steering found")
+        steering, throttle = choose_controls(controls, mapping, source=self.path)
         self._cameras = cameras
         self._steering = steering
         self._throttle = throttle
@@ -263,12 +253,6 @@ class RosbagSource:
     def close(self) -> None:
         if self._reader.stack is not None:
             self._reader.close()
-
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
 
 def _image_reader(

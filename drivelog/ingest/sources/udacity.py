@@ -15,12 +15,13 @@ import csv
 import datetime as dt
 import re
 from pathlib import Path
-from typing import TYPE_CHECKING, Final, Self
+from typing import TYPE_CHECKING, Final
 
 from drivelog.contracts.drive_log import UNIT_CALIBRATION
 from drivelog.errors import IngestError
 from drivelog.ingest.mapping import as_number
 from drivelog.ingest.source import (
+    ClosingSource,
     ControlSample,
     ImageSample,
     MissingImage,
@@ -58,7 +59,7 @@ def _base_name(path_text: str) -> str:
     return re.split(r"[\\/]", path_text.strip())[-1]
 
 
-class UdacitySource:
+class UdacitySource(ClosingSource):
     """A Udacity simulator log opened for ingest."""
 
     def __init__(self, path: Path, config: IngestConfig) -> None:
@@ -136,15 +137,6 @@ class UdacitySource:
                 f"{guessed} rows have no capture time in their image names; timed at "
                 f"{1e9 / period_ns:g} fps by row (pass --fps to set it)"
             )
-
-    def close(self) -> None:
-        """Nothing stays open between reads."""
-
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
 
 def open_udacity(path: Path, config: IngestConfig) -> UdacitySource:
