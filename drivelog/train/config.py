@@ -16,6 +16,7 @@ import math
 from dataclasses import dataclass
 from typing import Any, Final, Literal, TypeVar, get_args
 
+from drivelog.config_dict import check_choice, config_from_dict
 from drivelog.errors import TrainError
 
 Extractor = Literal["conv2d", "conv3d", "none"]
@@ -381,21 +382,8 @@ RESUMABLE_FIELDS: Final = frozenset(
 
 
 def _check_choice(name: str, value: object, choices: tuple[object, ...]) -> None:
-    if value not in choices:
-        raise TrainError(
-            f"config: {name} must be one of {', '.join(map(str, choices))}, got {value!r}"
-        )
+    check_choice(name, value, choices, error=TrainError)
 
 
 def _from_dict(cls: type[_T], data: dict[str, Any], what: str) -> _T:
-    known = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
-    unknown = sorted(set(data) - known)
-    if unknown:
-        raise TrainError(
-            f"{what}: unknown field(s) {', '.join(unknown)}; written by a newer drivelog? "
-            f"upgrade drivelog or retrain"
-        )
-    try:
-        return cls(**data)
-    except TypeError as err:
-        raise TrainError(f"{what}: {err}") from err
+    return config_from_dict(cls, data, what, error=TrainError)
