@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import json
+import struct
 from dataclasses import dataclass
 from math import isfinite
 from pathlib import Path
@@ -357,7 +358,8 @@ class DriveLogReader:
         try:
             self._reader = SeekingReader(self._stream)
             summary = self._reader.get_summary()
-        except (McapError, ValueError, OSError, EOFError) as err:
+        except (McapError, ValueError, OSError, EOFError, struct.error) as err:
+            # struct.error: a file shorter than the MCAP magic (the mcap reader unpacks it raw)
             self._stream.close()
             raise DriveLogError(
                 f"{self.path}: not a readable MCAP file, truncated or corrupt ({err}); check it "
@@ -376,7 +378,7 @@ class DriveLogReader:
             for metadata in self._reader.iter_metadata():
                 if metadata.name == METADATA_NAME:
                     record = metadata.metadata
-        except (McapError, ValueError, OSError, EOFError) as err:
+        except (McapError, ValueError, OSError, EOFError, struct.error) as err:
             self._stream.close()
             raise DriveLogError(f"{self.path}: cannot read the metadata records ({err})") from err
         if record is None:

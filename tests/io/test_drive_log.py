@@ -128,6 +128,18 @@ def test_reader_errors_name_the_file(tmp_path: Path) -> None:
         DriveLogReader(truncated)
 
 
+@pytest.mark.parametrize("content", [b"hello\n", b"\x89MC", b"x"])
+def test_file_shorter_than_the_mcap_magic_is_a_drive_log_error(
+    tmp_path: Path, content: bytes
+) -> None:
+    # the mcap reader unpacks the 8 magic bytes raw: a shorter file raised struct.error, which
+    # every command reading a drive log (label, plot, teach, eval, repeat) showed as a traceback
+    short = tmp_path / "short.mcap"
+    short.write_bytes(content)
+    with pytest.raises(DriveLogError, match=r"short\.mcap: not a readable MCAP"):
+        DriveLogReader(short)
+
+
 def test_plain_mcap_without_metadata_is_not_a_drive_log(tmp_path: Path) -> None:
     from mcap.writer import Writer
 
