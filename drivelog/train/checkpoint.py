@@ -107,9 +107,23 @@ def load_payload(path: Path, *, missing: str) -> Any:
     path = Path(path)
     if not path.is_file():
         raise TrainError(f"{path}: {missing}")
+    # `save_payload` writes torch's zip archive; anything else would reach torch's legacy pickle
+    # reader, whose errors on foreign bytes are open-ended (KeyError, IndexError, warnings)
+    if not zipfile.is_zipfile(path):
+        raise TrainError(
+            f"{path}: not a loadable drivelog checkpoint: not a torch.save archive (another kind "
+            "of file, or cut short); copy it again or retrain"
+        )
     try:
         return torch.load(path, map_location="cpu", weights_only=True)
-    except (pickle.UnpicklingError, zipfile.BadZipFile, RuntimeError, EOFError) as err:
+    except (
+        pickle.UnpicklingError,
+        zipfile.BadZipFile,
+        RuntimeError,
+        EOFError,
+        LookupError,
+        ValueError,
+    ) as err:
         first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
         raise TrainError(
             f"{path}: not a loadable drivelog checkpoint (it must hold data only, loaded with "

@@ -90,6 +90,16 @@ def test_another_format_version_is_named(tmp_path: Path) -> None:
         load_checkpoint(path)
 
 
+@pytest.mark.parametrize("content", [b"hello\n", b"", b"\x80\x02", b"\x80\x02q\x00h\x01"])
+def test_foreign_bytes_are_a_train_error(tmp_path: Path, content: bytes) -> None:
+    # torch's legacy pickle reader raised KeyError / IndexError / EOFError on these, which
+    # `drivelog eval -m FILE` and `drivelog repeat --model/--steer FILE` showed as a traceback
+    path = tmp_path / "notes.pt"
+    path.write_bytes(content)
+    with pytest.raises(TrainError, match=r"notes\.pt: not a loadable drivelog checkpoint"):
+        load_checkpoint(path)
+
+
 def test_files_that_are_not_checkpoints(tmp_path: Path) -> None:
     with pytest.raises(TrainError, match="no such checkpoint"):
         load_checkpoint(tmp_path / "missing.pt")
@@ -97,6 +107,10 @@ def test_files_that_are_not_checkpoints(tmp_path: Path) -> None:
     garbage.write_bytes(b"not a checkpoint at all")
     with pytest.raises(TrainError, match="not a loadable drivelog checkpoint"):
         load_checkpoint(garbage)
+    cut = tmp_path / "cut.pt"
+    cut.write_bytes(_save(tmp_path / "whole.pt").read_bytes()[:3000])
+    with pytest.raises(TrainError, match=r"cut\.pt: not a loadable drivelog checkpoint"):
+        load_checkpoint(cut)
     other = tmp_path / "other.pt"
     torch.save(collections.OrderedDict(weight=torch.zeros(2)), other)
     with pytest.raises(TrainError, match="not a drivelog MCN checkpoint"):
