@@ -43,9 +43,14 @@ class _RichTask:
 
 
 class RichProgress:
-    """Bars on stderr; disabled when ``quiet``."""
+    """Bars on stderr; disabled when ``quiet``.
 
-    def __init__(self, *, quiet: bool = False) -> None:
+    Each top-level task (with the tasks opened inside it) is drawn once: when it ends its bars are
+    left on the screen and dropped from the display, so the next one (the next source, the next
+    pipeline stage) does not draw them again.
+    """
+
+    def __init__(self, *, quiet: bool = False, console: Console | None = None) -> None:
         self._quiet = quiet
         self._bar = Progress(
             SpinnerColumn(),
@@ -54,7 +59,7 @@ class RichProgress:
             MofNCompleteColumn(),
             TimeElapsedColumn(),
             TimeRemainingColumn(),
-            console=stderr,
+            console=stderr if console is None else console,
             disable=quiet,
             transient=False,
         )
@@ -73,7 +78,10 @@ class RichProgress:
             self._depth -= 1
             if self._depth == 0:
                 self._bar.stop()
+                for done in list(self._bar.task_ids):
+                    self._bar.remove_task(done)
 
     def log(self, message: str) -> None:
+        """One line above the bars, never wrapped (scripts grep them)."""
         if not self._quiet:
-            self._bar.console.print(message, markup=False, highlight=False)
+            self._bar.console.print(message, markup=False, highlight=False, soft_wrap=True)

@@ -329,7 +329,7 @@ def _print_summary(result: LabelResult) -> None:
     for path in result.foxglove_files:
         stdout.print(f"foxglove labels: {path}", markup=False, highlight=False)
     for warning in result.warnings:
-        stderr.print(f"warning: {warning}", markup=False, highlight=False)
+        stderr.print(f"warning: {warning}", markup=False, highlight=False, soft_wrap=True)
 
 
 plot_app = typer.Typer(

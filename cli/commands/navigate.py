@@ -368,7 +368,7 @@ def _print_warnings(warnings: tuple[str, ...]) -> None:
     from cli.progress import stderr
 
     for warning in warnings:
-        stderr.print(f"warning: {warning}", markup=False, highlight=False)
+        stderr.print(f"warning: {warning}", markup=False, highlight=False, soft_wrap=True)
 
 
 def repeat(  # noqa: PLR0917 - typer maps every flag to an argument

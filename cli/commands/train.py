@@ -292,7 +292,7 @@ def _print_summary(result: TrainResult) -> None:
         highlight=False,
     )
     for warning in result.warnings:
-        stderr.print(f"warning: {warning}", markup=False, highlight=False)
+        stderr.print(f"warning: {warning}", markup=False, highlight=False, soft_wrap=True)
 
 
 train_app.command("mcn", help=MCN_HELP)(train_mcn_command)
