@@ -259,12 +259,15 @@ def ingest_command(  # noqa: PLR0917 - typer maps every flag to an argument
     result = ingest_sources(
         sources, output, config, jobs=jobs, progress=RichProgress(quiet=quiet), overwrite=overwrite
     )
-    _print_ingest(result)
+    _print_ingest(result, failures_shown=not quiet)
     if result.exit_code:
         raise typer.Exit(result.exit_code)
 
 
-def _print_ingest(result: IngestResult) -> None:
+def _print_ingest(result: IngestResult, *, failures_shown: bool = False) -> None:
+    """The summary table, then one line per skipped source, warning and failure on stderr;
+    ``failures_shown``: the failures were already logged as they happened (the progress lines),
+    so each is printed once."""
     from rich.table import Table
 
     from cli.progress import stdout
@@ -298,8 +301,9 @@ def _print_ingest(result: IngestResult) -> None:
             )
     for line in result.warnings:
         typer.echo(f"warning: {line}", err=True)
-    for failure in result.failures:
-        typer.echo(f"error: {failure.message}", err=True)
+    if not failures_shown:
+        for failure in result.failures:
+            typer.echo(f"error: {failure.message}", err=True)
 
 
 INFO_HELP = (

@@ -159,6 +159,17 @@ def test_unknown_format_empty_file_and_a_folder_of_nothing(folder: Path, tmp_pat
     assert not out.exists()
 
 
+def test_a_failure_is_one_line_with_the_progress_bars_on_too(folder: Path, tmp_path: Path) -> None:
+    # without -q the failure was logged as it happened (wrapped) and again in the summary
+    notes = folder / "notes.txt"
+    notes.write_text("hello")
+    good = rec.make_rosbag1(folder / "lap1.bag", 6)
+    for sources in ([notes], [good, notes]):
+        result = CliRunner().invoke(app, ["ingest", *map(str, sources), "-o", str(tmp_path / "o")])
+        assert result.exit_code == 1
+        assert "notes.txt: unknown format" in one_line_error(result.output)
+
+
 @pytest.mark.skipif(os.geteuid() == 0, reason="root reads folders whatever their permissions")
 def test_unreadable_folder(folder: Path, tmp_path: Path) -> None:
     locked = folder / "locked"
