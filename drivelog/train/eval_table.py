@@ -456,7 +456,9 @@ def run_evaluation(request: EvalRequest, *, progress: Progress = NULL_PROGRESS) 
 
     unknown = sorted(set(request.baselines) - set(BASELINES))
     if unknown:
-        raise EvalError(f"unknown baseline(s) {', '.join(unknown)}; choose from {BASELINES}")
+        raise EvalError(
+            f"unknown baseline(s) {', '.join(unknown)}; choose from {', '.join(BASELINES)}"
+        )
     detectors: list[WindowScorer] = [load_detector(m) for m in request.models]
     label_config = None
     frame_size = (DEFAULT_HEIGHT, DEFAULT_WIDTH)

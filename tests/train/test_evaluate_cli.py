@@ -126,7 +126,10 @@ def test_eval_json_goes_to_stdout(runs: tuple[Path, Path], seqslam_json: Path) -
         (["--teach", "A.mcap"], "1 --teach but 0 --repeat; give them in pairs"),
         (["--teach", "A.mcap", "--repeat", "B.mcap"], "no detector to evaluate"),
         (["--baseline", "seqslam", "--teach", "A", "--repeat", "B"], "give --dataset DATASET"),
-        (["--baseline", "orb", "--teach", "A", "--repeat", "B"], "unknown baseline(s) orb"),
+        (
+            ["--baseline", "orb", "--teach", "A", "--repeat", "B"],
+            "unknown baseline(s) orb; choose from seqslam\n",
+        ),
         (["-m", "nothing.pt", "--teach", "A", "--repeat", "B"], "nothing.pt: no such model"),
     ],
 )
