@@ -7,6 +7,7 @@ A `DrivelogError` becomes one line on stderr and the error's exit code; no trace
 
 from __future__ import annotations
 
+import inspect
 import sys
 from typing import Any, Final
 
@@ -112,11 +113,43 @@ def _root(
     """drivelog: one-shot path navigation from recorded drives."""
 
 
+def reflow_help(text: str) -> str:
+    """A command's help as typer's rich help shows it well: each paragraph's source line breaks
+    joined (typer keeps them, so a docstring's 99-column lines broke mid-sentence in an
+    80-column terminal), except before a line starting with ``drivelog `` (one example a line)
+    and in a ``\\b`` paragraph (kept as written)."""
+    paragraphs = []
+    for paragraph in inspect.cleandoc(text).split("\n\n"):
+        if paragraph.startswith("\b"):
+            paragraphs.append(paragraph)
+            continue
+        lines: list[str] = []
+        for line in paragraph.splitlines():
+            stripped = line.strip()
+            if lines and not stripped.startswith("drivelog "):
+                lines[-1] = f"{lines[-1]} {stripped}"
+            else:
+                lines.append(stripped)
+        paragraphs.append("\n".join(lines))
+    return "\n\n".join(paragraphs)
+
+
+def _reflow_commands(typer_app: typer.Typer) -> None:
+    for command in typer_app.registered_commands:
+        text = command.help if command.help is not None else inspect.getdoc(command.callback)
+        if text:
+            command.help = reflow_help(text)
+    for group in typer_app.registered_groups:
+        if group.typer_instance is not None:
+            _reflow_commands(group.typer_instance)
+
+
 def _register() -> None:
     from cli import commands
 
     for module in commands.MODULES:
         module.register(app)
+    _reflow_commands(app)
 
 
 _register()

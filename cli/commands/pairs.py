@@ -233,6 +233,10 @@ def stats(
     Sections whose body is too short for a negative are listed. Exit 3 when a count differs
     from the formula (positives = (6 x runs)^2, negatives = 2 x positives).
 
+    Examples:
+
+        drivelog pairs stats data/indoor
+
         drivelog pairs stats data/indoor --by course
     """
     from rich.table import Table
@@ -341,7 +345,11 @@ def show(  # noqa: PLR0917 - typer maps every flag to an argument
 ) -> None:
     """A contact sheet of a few pairs: reference window above test window, labelled.
 
-    drivelog pairs show data/indoor -o pairs.png
+    Examples:
+
+        drivelog pairs show data/indoor -o pairs.png
+
+        drivelog pairs show data/indoor -o val-pairs.png --split val --positives 4 --negatives 4
     """
     from cli.progress import stdout
     from drivelog.pairs import render_contact_sheet
@@ -362,7 +370,9 @@ def show(  # noqa: PLR0917 - typer maps every flag to an argument
 def verify(dataset: Dataset) -> None:
     """Check rows and sha256 of every shard against the manifests; exit 1 naming failures.
 
-    drivelog pairs verify data/indoor
+    Example:
+
+        drivelog pairs verify data/indoor
     """
     from cli.progress import RichProgress, stdout
     from drivelog.errors import PairsError

@@ -74,7 +74,11 @@ def register(app: typer.Typer) -> None:
         Running it again skips what is complete and unchanged; after Ctrl-C it continues where
         it stopped.
 
-        Example: drivelog demo -o demo-out
+        Examples:
+
+        drivelog demo
+
+        drivelog demo -o demo-out --from train
         """
         from drivelog.pipeline import demo_config
 
@@ -87,7 +91,9 @@ def register(app: typer.Typer) -> None:
         ],
         output: Annotated[
             Path | None,
-            typer.Option("--output", "-o", help="Write here instead of the file's [pipeline] out."),
+            typer.Option(
+                "--output", "-o", help="Write here instead of the file's \\[pipeline] out."
+            ),
         ] = None,
         from_stage: Annotated[str | None, typer.Option("--from", help=FROM_HELP)] = None,
         quiet: Annotated[bool, typer.Option("--quiet", "-q", help=QUIET_HELP)] = False,

@@ -9,7 +9,7 @@ from typer import _click as click
 from typer.core import TyperGroup
 from typer.testing import CliRunner
 
-from cli.app import COMMAND_ORDER, app
+from cli.app import COMMAND_ORDER, app, reflow_help
 
 
 def _walk(
@@ -51,3 +51,70 @@ def test_root_help_lists_commands_in_the_data_order() -> None:
     output = CliRunner().invoke(app, ["--help"]).output
     shown = [m[1] for line in output.splitlines() if (m := re.match(r"\W ([a-z]+)\s", line))]
     assert [name for name in shown if name in listed] == listed
+
+
+def _leaves() -> list[tuple[tuple[str, ...], click.Command]]:
+    root = typer.main.get_command(app)
+    return [(p, c) for p, c in _walk(root) if p and not isinstance(c, TyperGroup)]
+
+
+def test_every_command_shows_examples_of_itself() -> None:
+    # the README: "Every command has --help with examples"
+    root = typer.main.get_command(app)
+    groups = {path: command for path, command in _walk(root) if isinstance(command, TyperGroup)}
+    missing = []
+    for path, command in _leaves():
+        text = command.help or ""
+        name = " ".join(("drivelog", *path))
+        names = [f"{name} "]
+        if getattr(groups[path[:-1]], "default_command", "") == path[-1]:
+            names.append(" ".join(("drivelog", *path[:-1], "")))  # `drivelog train DATASET`
+        examples = [line for line in text.splitlines() if line.startswith(tuple(names))]
+        if "Example" not in text or not examples:
+            missing.append(name)
+    assert missing == []
+
+
+def test_help_paragraphs_have_no_source_line_breaks() -> None:
+    # typer keeps a docstring's line breaks: 99-column source lines broke mid-sentence at 80
+    broken = []
+    for path, command in _leaves():
+        for paragraph in (command.help or "").split("\n\n"):
+            if paragraph.startswith("\b"):
+                continue
+            if any(not line.startswith("drivelog ") for line in paragraph.splitlines()[1:]):
+                broken.append((" ".join(path), paragraph[:60]))
+    assert broken == []
+    output = CliRunner().invoke(app, ["demo", "--help"], terminal_width=80).output
+    assert "a lab building never seen in training" in " ".join(output.split())
+    assert not any(line.strip() in {"never", "the", "with the"} for line in output.splitlines())
+
+
+def test_reflow_keeps_examples_one_a_line() -> None:
+    text = """First line.
+
+        A paragraph written
+        over two lines.
+
+        Examples:
+
+            drivelog a --x 1
+            drivelog b
+            --y 2
+        """
+    assert reflow_help(text) == (
+        "First line.\n\nA paragraph written over two lines.\n\nExamples:\n\n"
+        "drivelog a --x 1\ndrivelog b --y 2"
+    )
+
+
+def test_no_help_text_loses_brackets_to_rich_markup() -> None:
+    # rich reads "[pipeline]" as a style tag and drops it; write "\\[pipeline]"
+    tag = re.compile(r"(?<!\\)\[[^\]\s]+\]")
+    found = []
+    for path, command in _leaves():
+        texts = [command.help or ""] + [getattr(p, "help", "") or "" for p in command.params]
+        found += [(" ".join(path), m.group()) for t in texts for m in tag.finditer(t)]
+    assert found == []
+    output = CliRunner().invoke(app, ["run", "--help"], terminal_width=100).output
+    assert "the file's [pipeline] out" in output
