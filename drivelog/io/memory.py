@@ -98,6 +98,11 @@ def read_memory(path: Path) -> Memory:
     path = Path(path)
     if not path.is_file():
         raise ContractError(f"{path}: no such memory file; {FIX_HINT}")
+    if not zipfile.is_zipfile(path):  # np.load would take it for a pickle and say to trust it
+        raise ContractError(
+            f"{path}: not a readable .npz memory file (not a zip archive: another kind of file, "
+            f"or cut short); {FIX_HINT}"
+        )
     try:
         with np.load(path, allow_pickle=False) as archive:
             missing = [k for k in MEMORY_KEYS if k not in archive.files]

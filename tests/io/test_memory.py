@@ -78,6 +78,17 @@ def test_errors_name_the_file_and_the_fix(tmp_path: Path) -> None:
     junk.write_bytes(b"not a zip")
     with pytest.raises(ContractError, match=r"junk.npz: not a readable .npz memory file"):
         read_memory(junk)
+    # np.load took any non-zip file for a pickle: "If you trust the file ... allow_pickle="
+    for content in (b"hello\n", b"", b"\x93NUMPY"):
+        junk.write_bytes(content)
+        with pytest.raises(ContractError, match=r"junk.npz: .*not a zip archive") as err:
+            read_memory(junk)
+        assert "pickle" not in str(err.value)
+    cut = tmp_path / "cut.npz"
+    write_memory(cut, memory())
+    cut.write_bytes(cut.read_bytes()[:200])
+    with pytest.raises(ContractError, match=r"cut.npz: not a readable .npz memory file"):
+        read_memory(cut)
     partial = tmp_path / "partial.npz"
     np.savez(partial, frames=np.zeros(1))
     with pytest.raises(ContractError, match="missing directions, section_ranges, meta"):
