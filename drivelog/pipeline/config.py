@@ -24,6 +24,7 @@ built-in demo.
 from __future__ import annotations
 
 import dataclasses
+import os
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -174,8 +175,7 @@ def parse_config(data: dict[str, Any], *, base: Path, source: str = "") -> Pipel
     )
     pipeline = dict(data.get("pipeline", {}))
     _check_keys(pipeline, {"out", "jobs"}, "[pipeline]")
-    out = Path(pipeline.get("out", "drivelog-run"))
-    out_dir = out if out.is_absolute() else base / out
+    out_dir = Path(_resolve(str(pipeline.get("out", "drivelog-run")), base))
     jobs = int(pipeline.get("jobs", 2))
 
     ingest = None
@@ -256,8 +256,10 @@ def parse_config(data: dict[str, Any], *, base: Path, source: str = "") -> Pipel
 
 
 def _resolve(pattern: str, base: Path) -> str:
+    """``pattern`` (a path or a glob) relative to ``base``, with ``..`` folded away: the same
+    recordings spelled two ways are the same inputs (a stage's fingerprint holds the paths)."""
     path = Path(pattern).expanduser()
-    return str(path if path.is_absolute() else base / path)
+    return os.path.normpath(path if path.is_absolute() else base / path)
 
 
 def load_config(path: Path, *, out_dir: Path | None = None) -> PipelineConfig:

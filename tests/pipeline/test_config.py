@@ -75,3 +75,12 @@ def test_unknown_from_stage(tiny_config: Path) -> None:
     assert f"unknown stage 'lunch'; stages are {', '.join(STAGES)}" in " ".join(
         result.output.split()
     )
+
+
+def test_paths_are_relative_to_the_file_and_normalised(tmp_path: Path) -> None:
+    """`a/../recordings/x.bag` and `recordings/x.bag` are the same input (same fingerprint)."""
+    data = {"pipeline": {"out": "../runs/car"}, "ingest": {"sources": ["../data/../rec/*.bag"]}}
+    config = parse_config(data, base=tmp_path / "configs")
+    assert config.ingest is not None
+    assert config.ingest.sources == (str(tmp_path / "rec" / "*.bag"),)
+    assert config.out_dir == tmp_path / "runs" / "car"
