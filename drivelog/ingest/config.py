@@ -249,7 +249,10 @@ def load_mapping_file(path: Path) -> MappingFile:
     try:
         data = tomllib.loads(Path(path).read_text(encoding="utf-8"))
     except OSError as err:
-        raise IngestError(f"{path}: cannot read the mapping file ({err.strerror})") from err
+        raise IngestError(
+            f"{path}: cannot read the mapping file ({err.strerror}); give the path of a TOML "
+            "mapping file (start from examples/mapping.toml)"
+        ) from err
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
         raise IngestError(f"{path}: not valid TOML ({err})") from err
     calibration_data = data.pop("calibration", None)

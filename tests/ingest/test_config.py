@@ -78,7 +78,9 @@ def test_the_example_mapping_file_loads(tmp_path: Path) -> None:
     bad.write_text("left = \n")
     with pytest.raises(IngestError, match=r"bad.toml: not valid TOML"):
         load_mapping_file(bad)
-    with pytest.raises(IngestError, match=r"missing.toml: cannot read the mapping file"):
+    with pytest.raises(
+        IngestError, match=r"missing.toml: cannot read the mapping file.*examples/mapping.toml"
+    ):
         load_mapping_file(tmp_path / "missing.toml")
 
 
