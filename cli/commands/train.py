@@ -180,6 +180,14 @@ def train_mcn_command(  # noqa: PLR0917 - typer maps every flag to an argument
     ] = _D.seed,
     learning_rate: LearningRate = _D.learning_rate,
     weight_decay: WeightDecay = _D.weight_decay,
+    positive_weight: Annotated[
+        float,
+        typer.Option(
+            help="Weight of a positive pair in the loss; 2.0 balances SPEC §5's two negatives "
+            "per positive and makes the detector fire earlier in a section's end.",
+            rich_help_panel=TRAINING_PANEL,
+        ),
+    ] = _D.positive_weight,
     val_batches: Annotated[
         int | None,
         typer.Option(
@@ -238,6 +246,7 @@ def train_mcn_command(  # noqa: PLR0917 - typer maps every flag to an argument
         max_minutes=max_minutes,
         learning_rate=learning_rate,
         weight_decay=weight_decay,
+        positive_weight=positive_weight,
         sections_per_step=sections_per_step,
         precision=precision.value,
         channels_last=channels_last,

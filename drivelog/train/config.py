@@ -308,6 +308,10 @@ class TrainConfig:
     """Adam's step size."""
     weight_decay: float = 0.0
     """Adam's L2 weight decay."""
+    positive_weight: float = 1.0
+    """Weight of a positive pair in the binary cross-entropy (torch's ``pos_weight``). The pairs
+    hold two negatives per positive (SPEC §5); 2.0 weighs the classes equally, which moves the
+    detector's firing earlier into a section's end (the paper: 1.0)."""
     sections_per_step: int = 1
     """Section batches (8 pairs of one section each, SPEC §5) stacked into one optimizer step.
     1 is the paper's batch. More gives more pairs/s on the CPU but fewer updates per pair: at
@@ -350,6 +354,10 @@ class TrainConfig:
         if self.sections_per_step < 1:
             raise TrainError(
                 f"train config: sections_per_step must be >= 1, got {self.sections_per_step}"
+            )
+        if not self.positive_weight > 0:
+            raise TrainError(
+                f"train config: positive_weight must be > 0, got {self.positive_weight}"
             )
         if self.learning_rate <= 0:
             raise TrainError(f"train config: learning_rate must be > 0, got {self.learning_rate}")

@@ -292,8 +292,10 @@ def train_step(
     *,
     device: str,
     bf16: bool,
+    positive_weight: float = 1.0,
 ) -> float:
-    """One optimizer step on a merged batch; returns the loss."""
+    """One optimizer step on a merged batch; returns the loss (positives weighted by
+    ``positive_weight``)."""
     import torch
     import torch.nn.functional as nnf
 
@@ -306,8 +308,11 @@ def train_step(
             logits = model.forward_batch(
                 frames, _tensor(merged.ref_index, device), _tensor(merged.test_index, device)
             )
+            weight = None
+            if positive_weight != 1.0:
+                weight = torch.tensor(positive_weight, dtype=torch.float32, device=device)
             loss = nnf.binary_cross_entropy_with_logits(
-                logits.float(), _tensor(merged.label, device)
+                logits.float(), _tensor(merged.label, device), pos_weight=weight
             )
     optimizer.zero_grad(set_to_none=True)
     loss.backward()  # type: ignore[no-untyped-call]
@@ -578,7 +583,16 @@ def train_on_batches(
                     continue
                 merged = merge_batches(group, class_index)
                 tick = time.perf_counter()
-                losses.append(train_step(model, optimizer, merged, device=device, bf16=bf16))
+                losses.append(
+                    train_step(
+                        model,
+                        optimizer,
+                        merged,
+                        device=device,
+                        bf16=bf16,
+                        positive_weight=config.positive_weight,
+                    )
+                )
                 seconds += time.perf_counter() - tick
                 examples += int(merged.label.shape[0])
                 state.step += 1

@@ -28,6 +28,7 @@ from drivelog.train.training import (
     group_batches,
     merge_batches,
     train_on_batches,
+    train_step,
 )
 from tests.train.mcn_batches import SyntheticPairs, tiny_config
 
@@ -108,6 +109,38 @@ def test_merged_batches_keep_each_batch_windows() -> None:
     np.testing.assert_array_equal(merged.frames[merged.test_index], dense_test)
     np.testing.assert_array_equal(merged.label, np.concatenate([b.label for b in batches]))
     assert [len(g) for g in group_batches(iter(range(7)), 3)] == [3, 3, 1]  # type: ignore[arg-type]
+
+
+def test_positive_weight_scales_the_loss_of_positives() -> None:
+    """positive_weight is BCE's pos_weight: the loss of a step is the weighted mean."""
+    merged = merge_batches(TRAIN.batches(seed=0)[:1])
+    assert 0 < merged.label.sum() < merged.label.size  # positives and negatives
+
+    def step(weight: float) -> tuple[float, torch.Tensor]:
+        from drivelog.train.model import build_model
+
+        model = build_model(tiny_config(), seed=0)
+        optimizer = torch.optim.SGD(model.parameters(), lr=0.0)
+        loss = train_step(
+            model, optimizer, merged, device="cpu", bf16=False, positive_weight=weight
+        )
+        with torch.no_grad():
+            model.train()
+            logits = model.forward_batch(
+                torch.from_numpy(merged.frames),
+                torch.from_numpy(merged.ref_index),
+                torch.from_numpy(merged.test_index),
+            )
+        return loss, logits.float()
+
+    plain, logits = step(1.0)
+    weighted, _ = step(2.0)
+    y = torch.from_numpy(merged.label).float()
+    per_pair = torch.nn.functional.binary_cross_entropy_with_logits(logits, y, reduction="none")
+    assert plain == pytest.approx(float(per_pair.mean()), rel=1e-4)
+    assert weighted == pytest.approx(float((per_pair * (1 + y)).mean()), rel=1e-4)
+    with pytest.raises(TrainError, match="positive_weight must be > 0"):
+        _config(positive_weight=0.0)
 
 
 def test_naive_classes_and_section_end_rows() -> None:
