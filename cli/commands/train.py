@@ -183,8 +183,8 @@ def train_mcn_command(  # noqa: PLR0917 - typer maps every flag to an argument
     positive_weight: Annotated[
         float,
         typer.Option(
-            help="Weight of a positive pair in the loss; 2.0 balances SPEC §5's two negatives "
-            "per positive and makes the detector fire earlier in a section's end.",
+            help="Weight of a positive pair in the loss (1.0, the paper's; 2.0 weighs SPEC "
+            "§5's two negatives per positive equally).",
             rich_help_panel=TRAINING_PANEL,
         ),
     ] = _D.positive_weight,

@@ -310,8 +310,8 @@ class TrainConfig:
     """Adam's L2 weight decay."""
     positive_weight: float = 1.0
     """Weight of a positive pair in the binary cross-entropy (torch's ``pos_weight``). The pairs
-    hold two negatives per positive (SPEC §5); 2.0 weighs the classes equally, which moves the
-    detector's firing earlier into a section's end (the paper: 1.0)."""
+    hold two negatives per positive (SPEC §5); 2.0 weighs the classes equally (the paper: 1.0;
+    on the simulator's lab courses 2.0 did not score better than 1.0)."""
     sections_per_step: int = 1
     """Section batches (8 pairs of one section each, SPEC §5) stacked into one optimizer step.
     1 is the paper's batch. More gives more pairs/s on the CPU but fewer updates per pair: at
