@@ -287,8 +287,11 @@ class DemoSize:
     train_runs: int = 3
     test_courses: int = 2
     test_runs: int = 2
-    train_steps: int = 1200
+    # 500 steps of 8 pairs: on these courses, longer training (1,000-5,800 steps) fitted the
+    # office world and scored worse on the lab's
+    train_steps: int = 500
     naive_steps: int = 300
+    val_batches: int = 50
     sections: tuple[int, int] = (8, 12)
     extra: dict[str, Any] = field(default_factory=dict)
 
@@ -326,8 +329,16 @@ def demo_data(size: DemoSize, *, out: str) -> dict[str, Any]:
                 "perturb": {"lighting": "dim", "yaw_offset_deg": 4.0, "from_run": 1},
             },
         },
-        "pairs": {"augment": ["mirror", "near-neg"]},
-        "train": {"epochs": 50, "max_steps": size.train_steps},
-        "baselines": {"naive_train": {"epochs": 50, "max_steps": size.naive_steps}},
+        # reach-back: the short turn sections get negatives too (the windows just after a task
+        # switch), which cut the false alarms at section starts on the lab courses
+        "pairs": {"augment": ["mirror", "near-neg"], "negatives_reach_back": True},
+        "train": {"epochs": 50, "max_steps": size.train_steps, "val_batches": size.val_batches},
+        "baselines": {
+            "naive_train": {
+                "epochs": 50,
+                "max_steps": size.naive_steps,
+                "val_batches": size.val_batches,
+            }
+        },
         **size.extra,
     }
