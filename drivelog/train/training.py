@@ -575,7 +575,10 @@ def train_on_batches(
         )
         complete = True
         description = f"train epoch {epoch + 1}/{config.epochs}"
-        with progress.task(description, total=steps_per_epoch) as bar:
+        total = steps_per_epoch
+        if total is not None and config.max_steps is not None:  # the budget ends it sooner
+            total = min(total, state.epoch_step + config.max_steps - state.step)
+        with progress.task(description, total=total) as bar:
             if state.epoch_step:
                 bar.advance(state.epoch_step)
             for k, group in enumerate(groups):

@@ -382,3 +382,14 @@ def test_progress_shows_steps_validation_and_a_line_per_epoch(tmp_path: Path) ->
     assert progress.bars == {"train epoch 1/1": 6, "validate epoch 1": 8}
     assert len(progress.lines) == 1
     assert progress.lines[0].startswith("epoch 1: step 6, train loss")
+
+
+def test_a_step_budget_sizes_the_epoch_bar(tmp_path: Path) -> None:
+    """max_steps ends the epoch early: its bar's total is the steps it will run, and it fills."""
+    from tests.progress import CheckedProgress
+
+    progress = CheckedProgress()
+    config = _config(epochs=1, max_steps=2)
+    train_on_batches(TRAIN, VAL, tmp_path / "run", config, progress=progress, steps_per_epoch=6)
+    assert progress.unfilled() == []
+    assert any(b.description == "train epoch 1/1" for b in progress.bars)
