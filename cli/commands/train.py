@@ -155,6 +155,22 @@ def train_mcn_command(  # noqa: PLR0917 - typer maps every flag to an argument
     transformer_heads: Annotated[
         int | None, typer.Option(help="Transformer attention heads.", rich_help_panel=_MODEL)
     ] = None,
+    input_norm: Annotated[
+        str | None,
+        typer.Option(
+            help="Conv extractor input: none (pixels / 255, the paper) or frame (each frame's "
+            "channels standardised, so exposure and lighting cancel out).",
+            rich_help_panel=_MODEL,
+        ),
+    ] = None,
+    unit_embedding: Annotated[
+        bool | None,
+        typer.Option(
+            "--unit-embedding/--no-unit-embedding",
+            help="Scale every Conv embedding to unit length (default: off, the paper).",
+            rich_help_panel=_MODEL,
+        ),
+    ] = None,
     epochs: Annotated[
         int, typer.Option(help="Passes over the training pairs.", rich_help_panel=TRAINING_PANEL)
     ] = _D.epochs,
@@ -231,6 +247,8 @@ def train_mcn_command(  # noqa: PLR0917 - typer maps every flag to an argument
         "hidden": hidden,
         "time_kernel": time_kernel,
         "transformer_heads": transformer_heads,
+        "input_norm": input_norm,
+        "unit_embedding": unit_embedding,
     }
     model_config = model_preset(
         model.value,

@@ -24,7 +24,7 @@ def test_help_teaches() -> None:
     assert "mcn" in group.output
     command = runner.invoke(app, ["train", "mcn", "--help"])
     assert command.exit_code == 0
-    for text in ("--max-minutes", "--resume", "--model", "remMEM", "Examples"):
+    for text in ("--max-minutes", "--resume", "--model", "remMEM", "Examples", "--input-norm"):
         assert text in command.output, text
 
 
