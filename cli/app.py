@@ -58,30 +58,6 @@ class DrivelogGroup(TyperGroup):
             ctx.exit(130)
 
 
-class DefaultCommandGroup(TyperGroup):
-    """A group that runs its ``default_command`` when the first argument names no subcommand.
-
-    ``drivelog train DATASET`` runs ``drivelog train mcn DATASET``; ``drivelog train steer DATASET``
-    runs the steering trainer.
-    """
-
-    default_command = ""
-
-    def parse_args(self, ctx: click.Context, args: list[str]) -> list[str]:
-        if (
-            self.default_command
-            and args
-            and args[0] not in self.commands
-            and args[0]
-            not in (
-                "--help",
-                "-h",
-            )
-        ):
-            args = [self.default_command, *args]
-        return super().parse_args(ctx, args)
-
-
 app = typer.Typer(
     cls=DrivelogGroup,
     name="drivelog",

@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from cli.app import DefaultCommandGroup
+from cli.groups import DefaultCommandGroup
 from cli.options import Quiet
 from drivelog.pairs.config import PairsConfig
 

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from cli.app import DefaultCommandGroup
+from cli.groups import DefaultCommandGroup
 from cli.options import (
     SPEED_PANEL,
     TRAINING_PANEL,

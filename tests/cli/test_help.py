@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import re
 
+import pytest
 import typer.main
 from typer import _click as click
 from typer.core import TyperGroup
@@ -118,3 +119,15 @@ def test_no_help_text_loses_brackets_to_rich_markup() -> None:
     assert found == []
     output = CliRunner().invoke(app, ["run", "--help"], terminal_width=100).output
     assert "the file's [pipeline] out" in output
+
+
+@pytest.mark.parametrize("module", ["label", "pairs", "train", "evaluate", "navigate", "pipeline"])
+def test_each_command_module_imports_on_its_own(module: str) -> None:
+    """A stage's CLI module imports in a fresh interpreter (no import cycle through cli.app)."""
+    import subprocess
+    import sys
+
+    done = subprocess.run(
+        [sys.executable, "-c", f"import cli.commands.{module}"], capture_output=True, check=False
+    )
+    assert done.returncode == 0, done.stderr.decode()[-400:]
