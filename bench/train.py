@@ -264,6 +264,7 @@ def quality(
         f"{seeds} seeds, validation on {val_batches} batches in fp32"
     )
     results: dict[str, list[Any]] = {}
+    rates: dict[str, list[float]] = {}  # pairs/s of each run (timings, not metrics)
     for name, options in configs.items():
         for seed in range(seeds):
             steps = max(1, pairs // (batch * int(options["sections_per_step"])))
@@ -280,11 +281,14 @@ def quality(
             started = time.perf_counter()
             result = train_mcn(dataset, out, config)
             last = result.epochs[-1]
+            timing = result.timing(last)
+            rate = timing.examples_per_s if timing is not None else float("nan")
             results.setdefault(name, []).append(last)
+            rates.setdefault(name, []).append(rate)
             print(
                 f"  {name} seed {seed}: {steps} steps in {time.perf_counter() - started:.0f} s, "
                 f"val loss {last.val_loss:.4f} acc {last.val_accuracy:.3f} "
-                f"AUROC {last.val_auroc:.4f}, {last.examples_per_s:.1f} pairs/s",
+                f"AUROC {last.val_auroc:.4f}, {rate:.1f} pairs/s",
                 flush=True,
             )
     print(f"\n{'config':<40} {'val loss':>16} {'val acc':>16} {'val AUROC':>16} {'pairs/s':>8}")
@@ -294,7 +298,7 @@ def quality(
             values = np.array([getattr(r, key) for r in runs], dtype=float)
             return f"{values.mean():.4f}+-{values.std():.4f}"
 
-        speed_mean = np.mean([r.examples_per_s for r in runs])
+        speed_mean = np.mean(rates[name])
         print(
             f"{name:<40} {spread('val_loss'):>16} {spread('val_accuracy'):>16} "
             f"{spread('val_auroc'):>16} {speed_mean:>8.1f}"
