@@ -74,6 +74,10 @@ class RichProgress:
         try:
             yield _RichTask(self._bar, task_id)
         finally:
+            # a bar of unknown length ends as what it counted (N/N, no spinner left turning)
+            task = next(t for t in self._bar.tasks if t.id == task_id)
+            if task.total is None:
+                self._bar.update(task_id, total=task.completed)
             self._bar.stop_task(task_id)
             self._depth -= 1
             if self._depth == 0:

@@ -43,3 +43,13 @@ def test_quiet_draws_and_logs_nothing() -> None:
         bar.advance()
     progress.log("a line")
     assert out.getvalue() == ""
+
+
+def test_a_bar_of_unknown_length_ends_as_what_it_counted() -> None:
+    out = io.StringIO()
+    progress = RichProgress(console=Console(file=out, width=80, force_terminal=False))
+    with progress.task("write", total=None) as bar:
+        bar.advance(7)
+    text = out.getvalue()
+    assert "7/7" in text, text
+    assert "/?" not in text, text
