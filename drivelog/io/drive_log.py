@@ -443,13 +443,11 @@ class DriveLogReader:
         ):
             yield channel, message
 
-    _messages = messages
-
     def controls(self) -> ControlTable:
         """The control sample of every frame (reads only the control messages' chunks)."""
         if self._controls is None:
             rows: list[tuple[int, int, float, float, float]] = []
-            for _channel, message in self._messages([CONTROL_TOPIC]):
+            for _channel, message in self.messages([CONTROL_TOPIC]):
                 data = json.loads(message.data)
                 rows.append(
                     (
@@ -493,7 +491,7 @@ class DriveLogReader:
         pending: dict[int, list[Any]] = {}
         next_index = start
         topics = [CONTROL_TOPIC, *self._topics]
-        for channel, message in self._messages(
+        for channel, message in self.messages(
             topics, start_ns=max(starting_at, 0), stop_ns=ending_before
         ):
             seq = int(message.sequence)
