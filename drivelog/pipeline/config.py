@@ -306,6 +306,14 @@ def demo_data(size: DemoSize, *, out: str) -> dict[str, Any]:
     """The demo's pipeline as TOML-shaped data: office world for training, the lab world (never
     seen in training) for one-shot testing, clean and perturbed (dim light, camera turned 4 deg)."""
     sections = list(size.sections)
+    test = {
+        "role": "test",
+        "world": "lab",
+        "courses": size.test_courses,
+        "runs": size.test_runs,
+        "seed": 1,
+        "sections": sections,
+    }
     return {
         "pipeline": {"out": out, "jobs": 2},
         "simulate": {
@@ -317,21 +325,10 @@ def demo_data(size: DemoSize, *, out: str) -> dict[str, Any]:
                 "seed": 0,
                 "sections": sections,
             },
-            "test": {
-                "role": "test",
-                "world": "lab",
-                "courses": size.test_courses,
-                "runs": size.test_runs,
-                "seed": 1,
-                "sections": sections,
-            },
+            "test": test,
+            # the same runs, the repeats perturbed (the teach run r0 stays clean)
             "perturbed": {
-                "role": "test",
-                "world": "lab",
-                "courses": size.test_courses,
-                "runs": size.test_runs,
-                "seed": 1,
-                "sections": sections,
+                **test,
                 "perturb": {"lighting": "dim", "yaw_offset_deg": 4.0, "from_run": 1},
             },
         },
