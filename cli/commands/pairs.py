@@ -103,6 +103,16 @@ def build(  # noqa: PLR0917 - typer maps every flag to an argument
             rich_help_panel=_PAIRING,
         ),
     ] = _D.negatives_reach_back,
+    positive_lead: Annotated[
+        int,
+        typer.Option(
+            help="Let a positive's test window end up to this many frames before the last "
+            "window of the section end (keeping 10 - N frames in it): the live windows of a "
+            "vehicle entering the end, which the metric scores. 0 = SPEC §5 (windows wholly "
+            "inside the end).",
+            rich_help_panel=_PAIRING,
+        ),
+    ] = _D.positive_lead,
     batch_size: Annotated[
         int, typer.Option(help="Pairs a batch, all of one section.", rich_help_panel=_PAIRING)
     ] = _D.batch_size,
@@ -184,6 +194,7 @@ def build(  # noqa: PLR0917 - typer maps every flag to an argument
         near_negative_frames=near_negative_frames,
         near_negative_weight=near_negative_weight,
         negatives_reach_back=negatives_reach_back,
+        positive_lead=positive_lead,
         batch_size=batch_size,
         crop_min_scale=crop_min_scale,
         crop_max_scale=crop_max_scale,

@@ -16,6 +16,7 @@ from drivelog.contracts.shards import (
     DEFAULT_WIDTH,
     FRAME_SHARD_TARGET_BYTES,
     SHARDS_FORMAT_VERSION,
+    WINDOW_FRAMES,
 )
 from drivelog.errors import PairsError
 
@@ -59,6 +60,7 @@ class PairsConfig:
     near_negative_frames: int = 15  # --near-negative-frames: "close before the buffer"
     near_negative_weight: float = 2.0  # --near-negative-weight: sampling weight with near-neg
     negatives_reach_back: bool = False  # --negatives-reach-back: window may start before section
+    positive_lead: int = 0  # --positive-lead: positive test windows may end this many frames early
     batch_size: int = 8  # --batch-size: pairs per batch, all from one section of one course
     crop_min_scale: float = 0.8  # --crop-min-scale: smallest crop box side / frame side
     crop_max_scale: float = 0.95  # --crop-max-scale: largest crop box side / frame side
@@ -87,6 +89,11 @@ class PairsConfig:
             problems.append("negatives per positive must be >= 0")
         if self.near_negative_frames < 0 or self.near_negative_weight <= 0:
             problems.append("near-negative frames must be >= 0 and their weight > 0")
+        if not 0 <= self.positive_lead < WINDOW_FRAMES:
+            problems.append(
+                f"positive lead must be 0..{WINDOW_FRAMES - 1} frames (a positive test window "
+                f"keeps at least one frame in the section end), got {self.positive_lead}"
+            )
         if self.batch_size < 1:
             problems.append("batch size must be >= 1")
         if not 0.1 <= self.crop_min_scale <= self.crop_max_scale <= 1.0:

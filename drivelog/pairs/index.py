@@ -5,7 +5,9 @@ For each course, each section j, over the course's runs (a *group*: all ok runs,
 
 - reference windows: every 10-frame window inside section j's end (15 frames -> 6 per run);
 - positives: every (reference, test) combination of those windows, any run of the group
-  (``(6 * runs)^2``: 324 with 3 runs);
+  (``(6 * runs)^2``: 324 with 3 runs); with ``positive_lead`` L > 0 the test window of a positive
+  may also end up to L frames earlier (at least 10 - L of its frames in the end), as the live
+  windows the vehicle sees while it enters the end do (``6 * runs * (6 + L) * runs`` positives);
 - negatives: ``negatives_per_positive`` (2) per positive, each reference window paired with test
   windows drawn at random (with replacement) from the section's body: from the section start up to
   the training buffer, never inside it, any run of the group. A *near-negative* is one whose last
@@ -64,6 +66,21 @@ def reference_windows(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Windows ``[s, s + window)`` inside each run's section end ``[end_start, stop)``."""
     return window_starts(np.asarray(end_start), np.asarray(stop) - window)
+
+
+def positive_test_windows(
+    start: np.ndarray,
+    end_start: np.ndarray,
+    stop: np.ndarray,
+    *,
+    lead: int = 0,
+    window: int = WINDOW_FRAMES,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Test windows of positives: those inside the end, and with ``lead`` those ending up to
+    ``lead`` frames before its last window does (never starting before the section's start)."""
+    end_start = np.asarray(end_start, dtype=np.int64)
+    first = np.maximum(end_start - lead, np.asarray(start, dtype=np.int64)) if lead else end_start
+    return window_starts(first, np.asarray(stop) - window)
 
 
 def negative_windows(
@@ -127,6 +144,7 @@ def group_pairs(
     near_frames: int = 15,
     near_weight: float = 1.0,
     reach_back: bool = False,
+    positive_lead: int = 0,
     window: int = WINDOW_FRAMES,
 ) -> GroupPairs:
     """SPEC §5 for every group at once: all positives, then ``negatives_per_positive`` x as many
@@ -141,12 +159,18 @@ def group_pairs(
     n_groups = int(group[-1]) + 1 if group.size else 0
     ref_row, ref_start = reference_windows(end_start, stop, window)
     ref_group = group[ref_row]
-    per_group = np.bincount(ref_group, minlength=n_groups)
-    first_ref = np.cumsum(per_group) - per_group
     # positives: every (reference, test) combination inside the group
-    repeats = per_group[ref_group]
+    if positive_lead:
+        test_row, test_start = positive_test_windows(
+            start, end_start, stop, lead=positive_lead, window=window
+        )
+    else:  # the SPEC's pairing: the test windows are the reference windows
+        test_row, test_start = ref_row, ref_start
+    tests_per_group = np.bincount(group[test_row], minlength=n_groups)
+    first_test = np.cumsum(tests_per_group) - tests_per_group
+    repeats = tests_per_group[ref_group]
     pos_ref = np.repeat(np.arange(ref_row.shape[0]), repeats)
-    pos_test = first_ref[ref_group[pos_ref]] + _ranks(repeats)
+    pos_test = first_test[ref_group[pos_ref]] + _ranks(repeats)
     # negatives: candidates of each group, drawn by weight
     cand_row, cand_start, cand_near = negative_windows(
         start, buffer_start, near_frames=near_frames, reach_back=reach_back, window=window
@@ -174,8 +198,8 @@ def group_pairs(
         group=np.concatenate([ref_group[pos_ref], g]),
         ref_row=np.concatenate([ref_row[pos_ref], ref_row[neg_ref]]),
         ref_start=np.concatenate([ref_start[pos_ref], ref_start[neg_ref]]),
-        test_row=np.concatenate([ref_row[pos_test], cand_row[pick]]),
-        test_start=np.concatenate([ref_start[pos_test], cand_start[pick]]),
+        test_row=np.concatenate([test_row[pos_test], cand_row[pick]]),
+        test_start=np.concatenate([test_start[pos_test], cand_start[pick]]),
         kind=kind,
     )
 
@@ -419,6 +443,7 @@ def build_pair_index(
         near_frames=config.near_negative_frames,
         near_weight=near_weight,
         reach_back=config.negatives_reach_back,
+        positive_lead=config.positive_lead,
     )
     first_row = np.flatnonzero(new_group)
     aug_code = {a.value: k for k, a in enumerate(AUGMENTATIONS)}
@@ -540,16 +565,22 @@ def expected_counts(
     buffer_start: np.ndarray,
     negatives_per_positive: int,
     reach_back: bool,
+    positive_lead: int = 0,
     window: int = WINDOW_FRAMES,
 ) -> tuple[int, int]:
     """SPEC §5's formula for one section over one group of runs: (positives, negatives).
 
-    positives = (sum of reference windows over the runs)^2, e.g. (6 * 3)^2 = 324;
+    positives = (sum of reference windows over the runs) x (sum of positive test windows), e.g.
+    (6 * 3)^2 = 324 (with ``positive_lead`` L: 6 * 3 * (6 + L) * 3);
     negatives = ``negatives_per_positive`` x positives, or 0 when no run has room for a negative.
     """
     refs = int(np.maximum(np.asarray(stop) - np.asarray(end_start) - window + 1, 0).sum())
     first = np.asarray(start) - (window - 1) if reach_back else np.asarray(start)
     first = np.maximum(first, 0)
     room = bool((np.asarray(buffer_start) - window - first >= 0).any())
-    positives = refs * refs
+    tests = refs
+    if positive_lead:
+        first_test = np.maximum(np.asarray(end_start) - positive_lead, np.asarray(start))
+        tests = int(np.maximum(np.asarray(stop) - window - first_test + 1, 0).sum())
+    positives = refs * tests
     return positives, negatives_per_positive * positives if room else 0

@@ -139,6 +139,7 @@ def pairs_stats(dataset_root: Path) -> PairsStats:
             slot[str(part)] = slot.get(str(part), 0) + int(n)
     val_runs = {k: set(v) for k, v in split.get("val_runs", {}).items()}
     reach_back = bool(config.get("negatives_reach_back", False))
+    lead = int(config.get("positive_lead", 0))
     ratio = int(config.get("negatives_per_positive", 2))
     out = []
     for key, rows in sections.groupby(["course_id", "section_index"], sort=True):
@@ -157,6 +158,7 @@ def pairs_stats(dataset_root: Path) -> PairsStats:
                 buffer_start=group["buffer_start_frame"].to_numpy(),
                 negatives_per_positive=ratio,
                 reach_back=reach_back,
+                positive_lead=lead,
             )
             expected_pos += pos
             expected_neg += neg

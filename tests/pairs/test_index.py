@@ -92,6 +92,41 @@ def test_positives_are_all_combinations_of_end_windows() -> None:
     assert combos == {(a, b, c, d) for a, b in windows for c, d in windows}
 
 
+def test_positive_lead_adds_test_windows_that_enter_the_end() -> None:
+    # two runs of a 60-frame section: end 45..60, references start 45..50; with a lead of 4 the
+    # positives' test windows start 41..50 (at least 6 of their 10 frames in the end)
+    sections = [_section(0, 60), _section(0, 60)]
+    pairs = _pairs(sections, positive_lead=4)
+    pos = pairs.kind == POSITIVE
+    assert sorted(set(pairs.ref_start[pos].tolist())) == list(range(45, 51))
+    assert sorted(set(pairs.test_start[pos].tolist())) == list(range(41, 51))
+    assert int(pos.sum()) == (6 * 2) * (10 * 2)
+    assert int((~pos).sum()) == 2 * int(pos.sum())
+    assert (int(pos.sum()), int((~pos).sum())) == expected_counts(
+        **_arrays(sections), negatives_per_positive=2, reach_back=False, positive_lead=4
+    )
+    # negatives still end before the training buffer (35), far from the early positives
+    assert int((pairs.test_start[~pos] + 9).max()) < 35
+
+
+def test_positive_lead_never_starts_a_window_before_the_section() -> None:
+    pairs = _pairs([_section(100, 18)], positive_lead=9)  # end 103..118, section from 100
+    pos = pairs.kind == POSITIVE
+    assert int(pairs.test_start[pos].min()) == 100
+
+
+def test_positive_lead_0_is_the_spec_pairing() -> None:
+    sections = [_section(0, 80), _section(10, 70), _section(5, 90)]
+    a, b = _pairs(sections), _pairs(sections, positive_lead=0)
+    for name in ("ref_row", "ref_start", "test_row", "test_start", "kind"):
+        assert np.array_equal(getattr(a, name), getattr(b, name))
+
+
+def test_positive_lead_must_leave_a_frame_in_the_end() -> None:
+    with pytest.raises(PairsError, match="positive lead must be 0..9"):
+        PairsConfig(positive_lead=10)
+
+
 def test_every_reference_window_gets_twice_its_positives_in_negatives() -> None:
     pairs = _pairs([_section(0, 60)] * 3)
     neg = pairs.kind != POSITIVE
