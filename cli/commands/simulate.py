@@ -92,6 +92,16 @@ def simulate(  # noqa: PLR0917 - typer maps every flag to an argument
         int, typer.Option(help="Courses (routes) to draw.", rich_help_panel=_ROUTE)
     ] = _D.courses,
     runs: Annotated[int, typer.Option(help="Runs per course.", rich_help_panel=_ROUTE)] = _D.runs,
+    buildings: Annotated[
+        int,
+        typer.Option(
+            help="Spread the courses over this many buildings of the world's kind (course k "
+            "drives building k mod N; building 0 is the world itself, the others are laid out "
+            "and painted anew from the world's style): domain randomisation for training "
+            "fleets.",
+            rich_help_panel=_ROUTE,
+        ),
+    ] = _D.buildings,
     seed: Annotated[
         int,
         typer.Option(
@@ -204,6 +214,7 @@ def simulate(  # noqa: PLR0917 - typer maps every flag to an argument
         "world": world,
         "courses": courses,
         "runs": runs,
+        "buildings": buildings,
         "seed": seed,
         "sections": _range(sections, "sections"),
         "first_run": first_run,

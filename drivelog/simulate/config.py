@@ -36,6 +36,7 @@ if TYPE_CHECKING:
     from collections.abc import Mapping
 
 MAX_SECTIONS: Final = 41  # a sanity bound; the world's junctions usually bound it first
+MAX_BUILDINGS: Final = 64  # other buildings of a world (domain randomisation), a sanity bound
 
 
 class Lighting(StrEnum):
@@ -186,11 +187,16 @@ class SimConfig:
     Course ``k`` is ``<world>-c<kk>``, its route drawn from (``seed``, k); run ``r`` is ``r<r>``,
     its variation drawn from (``seed``, k, r). So adding runs or courses never changes the ones
     already written, and the same config writes byte-identical files.
+
+    With ``buildings`` B > 1 the courses are spread over B buildings of the world's kind (domain
+    randomisation, see `drivelog.simulate.worlds`): course k drives building k mod B, where
+    building 0 is the world itself.
     """
 
     world: str = "office"
     courses: int = 4
     runs: int = 3
+    buildings: int = 1  # buildings of the world's kind the courses are spread over
     seed: int = 0
     sections: tuple[int, int] = (8, 12)  # sections per route, drawn per course in [min, max]
     first_run: int = 0  # index of the first run written (r<first_run>, ...)
@@ -213,6 +219,8 @@ class SimConfig:
             problems.append(f"courses must be at least 1, got {self.courses}")
         if self.runs < 1:
             problems.append(f"runs must be at least 1, got {self.runs}")
+        if not 1 <= self.buildings <= MAX_BUILDINGS:
+            problems.append(f"buildings must lie in 1..{MAX_BUILDINGS}, got {self.buildings}")
         if self.first_run < 0:
             problems.append(f"first_run must be >= 0, got {self.first_run}")
         low, high = self.sections
@@ -237,6 +245,10 @@ class SimConfig:
         problems.extend(self.perturb.problems())
         if problems:
             raise SimulateError("simulate: " + "; ".join(problems))
+
+    def building_of(self, course_index: int) -> int:
+        """The building course ``course_index`` drives (0: the world itself)."""
+        return course_index % self.buildings
 
     def run_indexes(self) -> range:
         return range(self.first_run, self.first_run + self.runs)

@@ -90,9 +90,17 @@ def camera_models(config: SimConfig) -> dict[str, CameraModel]:
 
 def plan_courses(config: SimConfig) -> tuple[Course, ...]:
     """Every course's route (raises `SimulateError` when the world cannot hold one)."""
-    layout = world_layout(config.world)
     tangent = nominal_tangent_m(config.variation)
-    return tuple(plan_course(layout, config, k, tangent_m=tangent) for k in range(config.courses))
+    return tuple(
+        plan_course(
+            world_layout(config.world, config.building_of(k)),
+            config,
+            k,
+            tangent_m=tangent,
+            building=config.building_of(k),
+        )
+        for k in range(config.courses)
+    )
 
 
 def run_path(out_dir: Path, course_id: str, run_id: str) -> Path:
@@ -119,9 +127,8 @@ def simulate_fleet(
         raise SimulateError(f"jobs must be at least 1, got {jobs}")
     out_dir = Path(out_dir)
     courses = plan_courses(config)
-    layout = world_layout(config.world)
     tasks = [(course, r) for course in courses for r in config.run_indexes()]
-    plans = [plan_run(layout, c, r, config) for c, r in tasks]
+    plans = [plan_run(world_layout(config.world, c.building), c, r, config) for c, r in tasks]
     total = sum(p.n_frames for p in plans)
     results: list[RunResult] = []
     with progress.task(f"simulate {config.world}: {len(tasks)} runs", total=total) as bar:
@@ -227,7 +234,7 @@ def simulate_run(
     from drivelog.simulate.preview import compose_preview, preview_rows, write_preview
     from drivelog.simulate.render import Pose, Renderer
 
-    world = build_world(config.world)
+    world = build_world(config.world, course.building)
     perturb = config.perturbed(run_index)
     plan = plan_run(world.layout, course, run_index, config, distractor_count=perturb.distractors)
     models = camera_models(config)

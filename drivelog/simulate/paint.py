@@ -89,6 +89,8 @@ def value_noise(rng: np.random.Generator, height: int, width: int, cell: float) 
     """Smooth noise, float32 (height, width), roughly in [-1, 1], features ``cell`` texels wide."""
     import cv2
 
+    if cell <= 0 or height <= 0 or width <= 0:  # a region squeezed to nothing: no features
+        return np.zeros((max(height, 0), max(width, 0)), np.float32)
     gh = max(int(height / cell) + 2, 2)
     gw = max(int(width / cell) + 2, 2)
     coarse = rng.standard_normal((gh, gw)).astype(np.float32)

@@ -49,6 +49,7 @@ class Course:
     moves: tuple[Move, ...]  # every junction the route crosses, in order
     end_distance_m: float  # after the last junction's centre, along its exit (odd sections)
     directions: tuple[str, ...]  # the section directions, "straight" first
+    building: int = 0  # which building of the world (0: the world itself)
 
     @property
     def turns(self) -> tuple[Move, ...]:
@@ -70,6 +71,7 @@ class Course:
             ],
             "end_distance_m": self.end_distance_m,
             "directions": list(self.directions),
+            "building": self.building,
         }
 
 
@@ -105,8 +107,11 @@ class _Limits:
     tangent_m: float  # nominal distance from a turn's start to its junction's centre
 
 
-def plan_course(layout: Layout, config: SimConfig, index: int, *, tangent_m: float) -> Course:
-    """The route of course ``index`` (from ``config.seed``); `SimulateError` if none fits."""
+def plan_course(
+    layout: Layout, config: SimConfig, index: int, *, tangent_m: float, building: int = 0
+) -> Course:
+    """The route of course ``index`` (from ``config.seed``) through ``layout`` (the plan of
+    ``building``); `SimulateError` if none fits."""
     rng = np.random.default_rng([config.seed, 101, index])
     low, high = config.sections
     n_sections = int(rng.integers(low, high + 1))
@@ -145,6 +150,7 @@ def plan_course(layout: Layout, config: SimConfig, index: int, *, tangent_m: flo
                 moves=tuple(moves),
                 end_distance_m=end_distance,
                 directions=tuple(directions),
+                building=building,
             )
     raise SimulateError(
         f"no route of {n_sections} sections fits world {config.world!r} (its "

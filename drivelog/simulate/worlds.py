@@ -18,10 +18,16 @@ frames at the nominal speed).
 
 A world is a pure function of its name: its seed is fixed, so every course of a world, in every
 run of the simulator, drives the same building. ``SimConfig.seed`` only picks routes and runs.
+
+Other *buildings* of a world (``SimConfig.buildings``, domain randomisation) are built by the same
+style from another seed: building 0 is the world itself; building b > 0 has its own plan (the
+same grid size and spacings), its own corridor paint, doors, landmarks and their places. A
+training fleet spread over several office buildings teaches places, not one building's walls.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from dataclasses import dataclass
 from typing import Final
@@ -66,16 +72,25 @@ class World:
     scene: Scene
 
 
-def spec(name: str) -> WorldSpec:
+BUILDING_SEED_STRIDE: Final = 7919
+"""Building b of a world is built from the world's seed + b x this (a prime)."""
+
+
+def spec(name: str, building: int = 0) -> WorldSpec:
     if name not in SPECS:
         raise SimulateError(f"unknown world {name!r}; choose one of {', '.join(WORLDS)}")
-    return SPECS[name]
+    if building < 0:
+        raise SimulateError(f"building must be >= 0, got {building}")
+    base = SPECS[name]
+    if building == 0:
+        return base
+    return dataclasses.replace(base, seed=base.seed + BUILDING_SEED_STRIDE * building)
 
 
 @functools.cache
-def world_layout(name: str) -> Layout:
-    """The plan of a world (cheap: no textures)."""
-    s = spec(name)
+def world_layout(name: str, building: int = 0) -> Layout:
+    """The plan of a world, or of another building of it (cheap: no textures)."""
+    s = spec(name, building)
     return grid_layout(
         columns=s.columns,
         rows=s.rows,
@@ -88,10 +103,11 @@ def world_layout(name: str) -> Layout:
 
 
 @functools.cache
-def build_world(name: str) -> World:
-    """The plan and the rendered scene of a world (textures take a second; cached)."""
-    s = spec(name)
-    layout = world_layout(name)
+def build_world(name: str, building: int = 0) -> World:
+    """The plan and the rendered scene of a world or another building of it (textures take a
+    second; cached)."""
+    s = spec(name, building)
+    layout = world_layout(name, building)
     if s.kind == "indoor":
         scene = _indoor_scene(s, layout)
     else:

@@ -189,6 +189,26 @@ def test_perturbations_are_recorded_and_change_the_images(tmp_path: Path) -> Non
     assert dark.mean() < 0.75 * bright.mean()
 
 
+def test_other_buildings_are_other_places(tmp_path: Path) -> None:
+    """--buildings: course 1 drives building 1, recorded in its metadata, and looks unlike the
+    world itself; course 0 is the same drive log as without the option (its config aside)."""
+    config = SimConfig(courses=2, runs=1, buildings=2, seed=2, sections=(2, 2), **SMALL)  # type: ignore[arg-type]
+    spread = simulate_fleet(tmp_path / "spread", config)
+    plain = simulate_fleet(
+        tmp_path / "plain",
+        SimConfig(courses=1, runs=1, seed=2, sections=(2, 2), **SMALL),  # type: ignore[arg-type]
+    )
+    with DriveLogReader(spread.runs[1].path) as reader:
+        assert reader.meta.extra["course"]["building"] == 1
+        assert reader.meta.extra["simulator"]["buildings"] == 2
+    with DriveLogReader(spread.runs[0].path) as a, DriveLogReader(plain.runs[0].path) as b:
+        assert a.meta.extra["course"]["building"] == 0
+        assert [f.images for f in a.iter_frames()] == [f.images for f in b.iter_frames()]
+    home = read_model_frames(spread.runs[0].path, height=47, width=84, stop=30).astype(float)
+    other = read_model_frames(spread.runs[1].path, height=47, width=84, stop=30).astype(float)
+    assert np.abs(home.mean(axis=0) - other.mean(axis=0)).mean() > 10.0
+
+
 def test_bad_jobs_is_an_error(tmp_path: Path) -> None:
     with pytest.raises(SimulateError, match="jobs must be at least 1"):
         simulate_fleet(tmp_path, SimConfig(courses=1, runs=1, **SMALL), jobs=0)  # type: ignore[arg-type]

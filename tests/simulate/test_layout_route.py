@@ -36,6 +36,37 @@ def test_worlds_are_laid_out_differently() -> None:
     assert world_layout("office") == office  # fixed: a world is a function of its name
 
 
+def test_other_buildings_of_a_world_have_their_own_plan_and_building_0_is_the_world() -> None:
+    office = world_layout("office")
+    assert world_layout("office", 0) == office
+    others = [world_layout("office", b) for b in (1, 2, 3)]
+    for layout in others:
+        assert layout != office
+        assert len(layout.junctions) >= 9
+    assert others[0] != others[1]
+    assert world_layout("office", 2) == others[1]  # a building is a function of its number
+
+
+def test_courses_are_spread_over_the_buildings_and_each_fits_its_own() -> None:
+    config = SimConfig(courses=5, buildings=3, seed=4)
+    courses = plan_courses(config)
+    assert [c.building for c in courses] == [0, 1, 2, 0, 1]
+    assert [c.course_id for c in courses] == [f"office-c{k:02d}" for k in range(5)]
+    for course in courses:
+        layout = world_layout("office", course.building)
+        assert all(0 <= m.junction < len(layout.junctions) for m in course.moves)
+        assert course.to_dict()["building"] == course.building
+    # one building: the courses of the world itself, as before the option existed
+    single = plan_courses(SimConfig(courses=2, seed=4))
+    assert [c.building for c in single] == [0, 0]
+    assert single[0] == courses[0]
+
+
+def test_buildings_are_checked() -> None:
+    with pytest.raises(SimulateError, match=r"buildings must lie in 1\.\.64"):
+        SimConfig(buildings=0)
+
+
 def test_walls_face_empty_cells() -> None:
     layout = grid_layout(
         columns=3, rows=2, spacing_m=(4.0, 4.0), widths_m=(2.0,), remove=0, margin_m=2.0, seed=0
