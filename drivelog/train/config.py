@@ -22,7 +22,7 @@ from drivelog.errors import TrainError
 Extractor = Literal["conv2d", "conv3d", "none"]
 Differentiator = Literal["lstm", "rnn", "dense", "transformer", "threshold"]
 Head = Literal["siamese", "classifier"]
-InputNorm = Literal["none", "frame"]
+InputNorm = Literal["none", "frame", "local"]
 Precision = Literal["auto", "fp32", "bf16"]
 DeviceName = Literal["auto", "cpu", "cuda"]
 
@@ -132,7 +132,9 @@ class MCNConfig:
     input_norm: InputNorm = "none"
     """Pixel preprocessing of the Conv extractor: "none" (pixels scaled to [0, 1], the paper) or
     "frame" (each frame's channels standardised: minus their mean, over their standard
-    deviation, so a run's exposure and lighting cancel out)."""
+    deviation, so a run's exposure and lighting cancel out) or "local" (each pixel minus the
+    mean of the 9x9 neighbourhood around it, over its spread: SeqSLAM's patch normalisation as
+    a sliding window, which also cancels light that falls off across the image)."""
     unit_embedding: bool = False
     """Scale every Conv embedding to unit length, so the memory layer's distances stay on one
     scale in places the model never saw."""

@@ -27,6 +27,21 @@ def _pad2d(kernel: int) -> nn.Module:
     return nn.ZeroPad2d((before, after, before, after))
 
 
+LOCAL_NORM_SIDE = 9
+"""Side of the neighbourhood of `local_contrast`, model-size pixels (47 x 84 frames)."""
+
+
+def local_contrast(frames: torch.Tensor, side: int = LOCAL_NORM_SIDE) -> torch.Tensor:
+    """Every pixel minus its ``side`` x ``side`` neighbourhood's mean, over the neighbourhood's
+    spread (+0.02, so flat regions stay flat instead of amplifying noise); per channel."""
+    pool = nn.functional.avg_pool2d
+    pad = side // 2
+    mean = pool(frames, side, stride=1, padding=pad, count_include_pad=False)
+    square = pool(frames * frames, side, stride=1, padding=pad, count_include_pad=False)
+    spread = (square - mean * mean).clamp_min(0.0).sqrt()
+    return (frames - mean) / (spread + 0.02)
+
+
 class ConvExtractor(nn.Module):
     """Siamese Conv-k extractor: ``[N, C, H, W]`` float in [0, 1] -> ``[N, embedding]``."""
 
@@ -45,14 +60,16 @@ class ConvExtractor(nn.Module):
             channels = config.filters
         self.blocks = nn.Sequential(*blocks)
         self.dense = nn.Linear(config.conv_features, config.embedding)
-        self.frame_norm = config.input_norm == "frame"
+        self.input_norm = config.input_norm
         self.unit_embedding = config.unit_embedding
 
     def forward(self, frames: torch.Tensor) -> torch.Tensor:
-        if self.frame_norm:  # each frame's channels to zero mean and unit spread
+        if self.input_norm == "frame":  # each frame's channels to zero mean and unit spread
             mean = frames.mean(dim=(2, 3), keepdim=True)
             std = frames.std(dim=(2, 3), keepdim=True)
             frames = (frames - mean) / (std + 1e-3)
+        elif self.input_norm == "local":
+            frames = local_contrast(frames)
         embedding: torch.Tensor = self.dense(self.blocks(frames).flatten(1))
         if self.unit_embedding:
             embedding = nn.functional.normalize(embedding.float(), dim=1)

@@ -123,7 +123,7 @@ def test_positive_lead_0_is_the_spec_pairing() -> None:
 
 
 def test_positive_lead_must_leave_a_frame_in_the_end() -> None:
-    with pytest.raises(PairsError, match="positive lead must be 0..9"):
+    with pytest.raises(PairsError, match=r"positive lead must be 0\.\.9"):
         PairsConfig(positive_lead=10)
 
 

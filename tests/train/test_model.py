@@ -220,6 +220,36 @@ def test_frame_norm_cancels_a_frames_exposure() -> None:
     assert plain_gap.abs().max().item() > 10 * gap  # without it, exposure moves the embedding
 
 
+def test_local_norm_cancels_light_that_falls_off_across_the_frame() -> None:
+    """input_norm="local": a frame lit by a left-to-right ramp embeds like the frame itself,
+    where "frame" (one gain for the whole frame) cannot undo the ramp."""
+    config = tiny_config(input_norm="local")
+    frames = _frames(4, config).float()
+    ramp = torch.linspace(0.45, 1.0, config.width)[None, None, None, :]
+    lit = (frames * ramp).round().to(torch.uint8)
+    gaps = {}
+    with torch.no_grad():
+        for norm in ("local", "frame"):
+            model = build_model(tiny_config(input_norm=norm), seed=0).eval()
+            a, b = model.embed(frames.to(torch.uint8)), model.embed(lit)
+            gaps[norm] = ((a - b).norm(dim=1) / a.norm(dim=1)).max().item()
+    assert gaps["local"] < 0.25
+    assert gaps["frame"] > 1.5 * gaps["local"]
+
+
+def test_local_contrast_is_zero_mean_unit_spread_where_there_is_texture() -> None:
+    from drivelog.train.extractor import local_contrast
+
+    generator = torch.Generator().manual_seed(0)
+    texture = torch.rand(1, 3, 47, 84, generator=generator)
+    out = local_contrast(texture * 0.5 + 0.2)  # gain and offset: nearly the same result
+    same = local_contrast(texture)
+    assert ((out - same).norm() / same.norm()).item() < 0.1
+    inner = out[..., 10:-10, 10:-10]
+    assert abs(inner.mean().item()) < 0.05
+    assert 0.8 < inner.std().item() < 1.2
+
+
 def test_unit_embeddings_have_length_one() -> None:
     config = tiny_config(unit_embedding=True)
     model = build_model(config, seed=0).eval()
