@@ -158,8 +158,9 @@ def train_mcn_command(  # noqa: PLR0917 - typer maps every flag to an argument
     input_norm: Annotated[
         str | None,
         typer.Option(
-            help="Conv extractor input: none (pixels / 255, the paper) or frame (each frame's "
-            "channels standardised, so exposure and lighting cancel out).",
+            help="Conv extractor input: none (pixels / 255, the paper), frame (each frame's "
+            "channels standardised, so exposure and lighting cancel out) or local (each pixel "
+            "against its 9x9 neighbourhood, SeqSLAM's patch normalisation).",
             rich_help_panel=_MODEL,
         ),
     ] = None,
@@ -204,6 +205,16 @@ def train_mcn_command(  # noqa: PLR0917 - typer maps every flag to an argument
             rich_help_panel=TRAINING_PANEL,
         ),
     ] = _D.positive_weight,
+    views: Annotated[
+        bool,
+        typer.Option(
+            "--views/--no-views",
+            help="Each step, show the reference frames and the test frames through two random "
+            "cameras (shift of up to 4 px ~ 4 deg of yaw, exposure, gamma, white balance, "
+            "noise): robustness to a repeat drive under other light or a turned camera.",
+            rich_help_panel=TRAINING_PANEL,
+        ),
+    ] = _D.views,
     val_batches: Annotated[
         int | None,
         typer.Option(
@@ -265,6 +276,7 @@ def train_mcn_command(  # noqa: PLR0917 - typer maps every flag to an argument
         learning_rate=learning_rate,
         weight_decay=weight_decay,
         positive_weight=positive_weight,
+        views=views,
         sections_per_step=sections_per_step,
         precision=precision.value,
         channels_last=channels_last,

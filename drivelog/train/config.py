@@ -314,6 +314,11 @@ class TrainConfig:
     """Weight of a positive pair in the binary cross-entropy (torch's ``pos_weight``). The pairs
     hold two negatives per positive (SPEC §5); 2.0 weighs the classes equally (the paper: 1.0;
     on the simulator's lab courses 2.0 did not score better than 1.0)."""
+    views: bool = False
+    """Each step, the frames of the reference windows and those of the test windows are seen
+    through two random cameras (`drivelog.train.views`: shift ~ yaw, exposure, gamma, white
+    balance, noise). On the demo's lab courses this made the perturbed split (dim light, camera
+    turned 4 deg) score like the clean one; it did not raise the clean score."""
     sections_per_step: int = 1
     """Section batches (8 pairs of one section each, SPEC §5) stacked into one optimizer step.
     1 is the paper's batch. More gives more pairs/s on the CPU but fewer updates per pair: at

@@ -59,6 +59,7 @@ from drivelog.train.checkpoint import (
 )
 from drivelog.train.config import RESUMABLE_FIELDS, MCNConfig, TrainConfig
 from drivelog.train.naive import best_threshold, class_name, collect_classes, section_end_rows
+from drivelog.train.views import ViewConfig, two_views, view_rng
 
 if TYPE_CHECKING:
     import torch
@@ -226,6 +227,15 @@ def merge_batches(
         class_rows=np.concatenate(rows) if rows else np.zeros(0, np.int64),
         class_ids=np.concatenate(ids) if ids else np.zeros(0, np.int64),
     )
+
+
+def two_views_batch(merged: MergedBatch, rng: np.random.Generator) -> MergedBatch:
+    """``merged`` with its reference and test frames seen through two random cameras
+    (`TrainConfig.views`, `drivelog.train.views`)."""
+    frames, ref_index, test_index = two_views(
+        merged.frames, merged.ref_index, merged.test_index, rng, ViewConfig()
+    )
+    return dataclasses.replace(merged, frames=frames, ref_index=ref_index, test_index=test_index)
 
 
 def group_batches(batches: Iterable[PairBatch], size: int) -> Iterator[list[PairBatch]]:
@@ -585,6 +595,8 @@ def train_on_batches(
                 if k < state.epoch_step:
                     continue
                 merged = merge_batches(group, class_index)
+                if config.views and model.classifier is None:
+                    merged = two_views_batch(merged, view_rng(config.seed, state.step))
                 tick = time.perf_counter()
                 losses.append(
                     train_step(
