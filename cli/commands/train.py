@@ -48,7 +48,9 @@ MCN_HELP = (
     "validation pass (loss, accuracy, AUROC) and checkpoints in RUN: checkpoints/epoch-NNN.pt, "
     "last.pt and best.pt (lowest validation loss), with metrics.jsonl, metrics.csv and "
     "training-curve.png. --max-steps / --max-minutes stop early (validated and saved); "
-    "--resume continues a run where it stopped.\n\n"
+    "--resume continues a run where it stopped. --members K trains K runs from seeds "
+    "seed..seed+K-1 into RUN/member-k and writes RUN/ensemble.json, a detector that averages "
+    "their probabilities (use it wherever a checkpoint goes).\n\n"
     "Models (--model): lstm (the paper's MCN: Conv-4, 50-d embedding, l1cross+l2cross memory, "
     "LSTM(10)), rnn, dense, transformer, conv3d, and the ablations remFE, remMEM, remDIF and "
     "the naive classifier baseline (naive). The options under 'Model' change one field of the "
@@ -60,6 +62,7 @@ MCN_HELP = (
     "Examples:\n\n"
     "drivelog train dataset -o runs/mcn\n\n"
     "drivelog train dataset -o runs/mcn --max-minutes 10\n\n"
+    "drivelog train dataset -o runs/ens --members 3 --max-steps 2000\n\n"
     "drivelog train dataset -o runs/mcn --resume --epochs 20\n\n"
     "drivelog train dataset -o runs/transformer --model transformer --seed 3\n\n"
     "drivelog train dataset -o runs/l5 --layers 5 --memory l1cross+l2cross"
@@ -205,6 +208,14 @@ def train_mcn_command(  # noqa: PLR0917 - typer maps every flag to an argument
             rich_help_panel=TRAINING_PANEL,
         ),
     ] = _D.positive_weight,
+    members: Annotated[
+        int,
+        typer.Option(
+            help="Train an ensemble of this many runs (seeds seed, seed+1, ...) into "
+            "RUN/member-k and write RUN/ensemble.json (their mean probability).",
+            rich_help_panel=TRAINING_PANEL,
+        ),
+    ] = 1,
     views: Annotated[
         bool,
         typer.Option(
@@ -288,6 +299,19 @@ def train_mcn_command(  # noqa: PLR0917 - typer maps every flag to an argument
         calibrate_threshold=calibrate_threshold,
         resume=resume,
     )
+    if members > 1:
+        from cli.progress import stdout
+        from drivelog.train.ensemble import ENSEMBLE_NAME, train_ensemble
+
+        results = train_ensemble(
+            dataset, output, config, members, progress=RichProgress(quiet=quiet)
+        )
+        for result in results:
+            _print_summary(result)
+        stdout.print(f"ensemble: {output / ENSEMBLE_NAME}", markup=False, highlight=False)
+        if any(r.warnings for r in results):
+            raise typer.Exit(3)
+        return
     result = train_mcn(dataset, output, config, progress=RichProgress(quiet=quiet))
     _print_summary(result)
     if result.warnings:

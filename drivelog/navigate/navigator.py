@@ -161,17 +161,18 @@ class Navigator:
         threads: int | None = None,
     ) -> Navigator:
         """A navigator from a memory file (`drivelog teach`), an MCN checkpoint (`drivelog
-        train`) and a steering checkpoint (`drivelog train steer`); ``threads`` sets torch's CPU
-        threads for this process (the vehicle's budget: 1)."""
+        train`: ``best.pt`` or ``ensemble.json``) and a steering checkpoint (`drivelog train
+        steer`); ``threads`` sets torch's CPU threads for this process (the vehicle's budget:
+        1)."""
         from drivelog.io.memory import read_memory
         from drivelog.navigate.steer_checkpoint import load_steer_model
-        from drivelog.train.scorers import load_scorer
+        from drivelog.train.ensemble import load_any_scorer
 
         if not isinstance(memory, Memory):
             memory = read_memory(Path(memory))
         return cls(
             memory,
-            load_scorer(Path(model), threads=threads),
+            load_any_scorer(Path(model), threads=threads),
             load_steer_model(Path(steer)),
             config=config,
         )

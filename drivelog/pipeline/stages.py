@@ -230,8 +230,50 @@ def _train(ctx: StageContext, relative: str, config: Any) -> dict[str, Any]:
     }
 
 
+def _train_ensemble(ctx: StageContext, relative: str, config: Any, members: int) -> dict[str, Any]:
+    """`_train` for ``members`` seeds: ``relative/member-k`` and ``relative/ensemble.json``."""
+    import dataclasses
+
+    from drivelog.train.ensemble import ENSEMBLE_NAME, train_ensemble
+
+    out = ctx.out / relative
+    if ctx.resume and out.is_dir():
+        config = dataclasses.replace(config, resume=True)
+        ctx.progress.log(f"resuming {relative}: members with a last checkpoint continue")
+    else:
+        out = ctx.fresh_dir(relative)
+    results = train_ensemble(ctx.out / DATASET_DIR, out, config, members, progress=ctx.progress)
+    for result in results:
+        for warning in result.warnings:
+            ctx.warn(warning)
+    first = results[0]
+    return {
+        "name": f"ensemble of {members}",
+        "checkpoint": f"{relative}/{ENSEMBLE_NAME}",
+        "steps": sum(r.steps for r in results),
+        "stopped": first.stopped,
+        "precision": first.precision,
+        "epochs": [e.to_dict() for e in first.epochs],
+        "members": [
+            {
+                "checkpoint": str(r.best_checkpoint.relative_to(ctx.out)),
+                "seed": config.seed + k,
+                "steps": r.steps,
+                "val_auroc": r.epochs[-1].val_auroc if r.epochs else None,
+            }
+            for k, r in enumerate(results)
+        ],
+        "val_auroc": first.epochs[-1].val_auroc if first.epochs else None,
+        "curve": f"{relative}/member-0/training-curve.png",
+    }
+
+
 def run_train(ctx: StageContext) -> tuple[list[str], dict[str, Any]]:
-    summary = _train(ctx, MCN_DIR, ctx.config.train)
+    members = ctx.config.train_members
+    if members > 1:
+        summary = _train_ensemble(ctx, MCN_DIR, ctx.config.train, members)
+    else:
+        summary = _train(ctx, MCN_DIR, ctx.config.train)
     return [summary["checkpoint"]], summary
 
 

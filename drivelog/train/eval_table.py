@@ -126,8 +126,8 @@ def pairs_from_toml(entries: object, *, base: Path, where: str) -> list[EvalPair
 
 
 def load_detector(spec: Path) -> WindowScorer:
-    """A detector from a checkpoint: a SeqSLAM JSON checkpoint, or a trained model (through
-    `drivelog.train.scorers.load_scorer`)."""
+    """A detector from a checkpoint: a SeqSLAM JSON checkpoint, a trained model (through
+    `drivelog.train.scorers.load_scorer`) or an ensemble of them (``ensemble.json``)."""
     from drivelog.train.seqslam import is_baseline_file, load_baseline
 
     spec = Path(spec)
@@ -135,9 +135,9 @@ def load_detector(spec: Path) -> WindowScorer:
         raise EvalError(f"{spec}: no such model checkpoint; train one with `drivelog train`")
     if is_baseline_file(spec):
         return load_baseline(spec)
-    from drivelog.train.scorers import load_scorer
+    from drivelog.train.ensemble import load_any_scorer
 
-    return load_scorer(spec)
+    return load_any_scorer(spec)
 
 
 def detector_frame_size(scorer: WindowScorer, default: tuple[int, int]) -> tuple[int, int]:

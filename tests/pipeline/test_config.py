@@ -48,11 +48,21 @@ def test_demo_is_a_valid_pipeline() -> None:
         ({"simulate": {"train": {}}, "eval": {"pairs": [{"teach": "a"}]}}, r"pairs\[0\]: give"),
         ({"simulate": {"train": {}}, "train": {"model": "resnet"}}, "unknown model 'resnet'"),
         ({"simulate": {"train": {}}, "pipeline": {"output": "x"}}, r"\[pipeline\]: unknown key"),
+        ({"simulate": {"train": {}}, "train": {"members": 0}}, "members must be a whole number"),
     ],
 )
 def test_bad_tables_name_the_problem(data: dict, match: str) -> None:
     with pytest.raises(PipelineError, match=match):
         parse_config(data, base=Path.cwd())
+
+
+def test_train_members_make_an_ensemble_stage() -> None:
+    one = parse_config({"simulate": {"train": {}}}, base=Path.cwd())
+    three = parse_config({"simulate": {"train": {}}, "train": {"members": 3}}, base=Path.cwd())
+    assert (one.train_members, three.train_members) == (1, 3)
+    assert "members" not in one.stage_config("train")  # one model: the plain TrainConfig
+    assert three.stage_config("train")["members"] == 3  # part of the stage's fingerprint
+    assert three.train == one.train
 
 
 def test_cli_errors_are_one_line(tmp_path: Path) -> None:
