@@ -93,6 +93,23 @@ def main() -> None:
 
         rows.append((name, _rate(push, n)))
 
+    # an ensemble of 3 (`drivelog train --members 3`): each member embeds every frame once
+    from drivelog.train.ensemble import EnsembleScorer
+    from drivelog.train.scorers import MCNScorer
+
+    members = []
+    for _ in range(3):
+        member = fresh()
+        member.use_channels_last()
+        members.append(MCNScorer(member))
+    ensemble = StreamingDetector(EnsembleScorer(members))
+    ensemble.set_reference(reference)
+
+    def push_ensemble(i: int) -> float | None:
+        return ensemble.push(frames[10 + i % n])
+
+    rows.append(("ensemble of 3 members (EnsembleScorer, numpy path)", _rate(push_ensemble, n)))
+
     # the whole loop of the vehicle: decode both JPEG eyes at 1/8, then push
     import cv2
 

@@ -300,9 +300,12 @@ class DemoSize:
     train_runs: int = 3
     test_courses: int = 2
     test_runs: int = 2
-    # a smaller extractor (32 filters, 25-d embedding) on standardised frames, 4,000 steps of 8
-    # pairs (~5 minutes here); positives whose test window enters the end 6 frames early
-    train_steps: int = 4000
+    # an ensemble of 3 seeds, each a smaller extractor (32 filters, 25-d embedding) on
+    # standardised frames trained 2,000 steps of 8 pairs (~7 minutes in all here): one model's
+    # false alarms and missed triggers on an unseen building are its own, the mean damps them;
+    # positives whose test window enters the end 6 frames early
+    train_members: int = 3
+    train_steps: int = 2000
     model_options: tuple[tuple[str, Any], ...] = (
         ("filters", 32),
         ("embedding", 25),
@@ -356,6 +359,7 @@ def demo_data(size: DemoSize, *, out: str) -> dict[str, Any]:
             "positive_lead": size.positive_lead,
         },
         "train": {
+            "members": size.train_members,
             "epochs": 50,
             "max_steps": size.train_steps,
             "val_batches": size.val_batches,

@@ -66,6 +66,25 @@ def test_run_writes_every_stage_and_skips_when_unchanged(tiny_config: Path) -> N
     assert again.output.count("skipped (unchanged)") == 7
 
 
+def test_train_members_make_the_pipeline_score_an_ensemble(tiny_config: Path) -> None:
+    text = tiny_config.read_text().replace("[train]\n", "[train]\nmembers = 2\n", 1)
+    tiny_config.write_text(text)
+    out = tiny_config.parent / "out"
+    result = CliRunner().invoke(app, ["run", str(tiny_config), "-q"])
+    assert result.exit_code in (0, 3), result.output
+    mcn = out / "models" / "mcn"
+    assert json.loads((mcn / "ensemble.json").read_text())["members"] == [
+        "member-0/best.pt",
+        "member-1/best.pt",
+    ]
+    report = json.loads((out / "report.json").read_text())
+    train = report["stages"]["train"]
+    assert [m["seed"] for m in train["members"]] == [0, 1]
+    assert train["checkpoint"] == "models/mcn/ensemble.json"
+    rows = report["stages"]["eval"]["sets"]["test"]["rows"]
+    assert "ensemble(2x mcn-lstm)" in {r["detector"] for r in rows}
+
+
 def test_interrupted_run_resumes_to_the_same_outputs(tiny_config: Path, tmp_path: Path) -> None:
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     command = [sys.executable, "-m", "cli", "run", str(tiny_config), "-q"]
