@@ -105,3 +105,27 @@ def make_drive_log(
             )
         )
     return path
+
+
+def course_runs(
+    drives: Path,
+    sections: Sequence[tuple[str, int]],
+    *,
+    runs: int = 3,
+    width: int = 96,
+    height: int = 64,
+) -> list[Path]:
+    """``runs`` drive logs of one course ("course") into ``drives``: run k drives every section
+    2k frames longer (as a human's runs differ), each with its own image noise."""
+    return [
+        make_drive_log(
+            path=drives / f"run{run}.mcap",
+            steering_norm=steering_profile([(d, n + 2 * run) for d, n in sections]),
+            course_id="course",
+            run_id=f"run{run}",
+            width=width,
+            height=height,
+            seed=run,
+        )
+        for run in range(runs)
+    ]

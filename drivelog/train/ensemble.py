@@ -81,12 +81,9 @@ class EnsembleScorer:
 
     def score(self, reference: np.ndarray, test: np.ndarray) -> np.ndarray:
         """``[B, T, E]`` windows of concatenated embeddings -> ``[B]`` mean probabilities."""
-        reference, test = np.asarray(reference), np.asarray(test)
-        if reference.shape != test.shape or reference.ndim != 3:
-            raise TrainError(
-                f"{self.name}: reference {reference.shape} and test {test.shape} windows must "
-                f"both be [B, T, E]"
-            )
+        from drivelog.train.scorers import window_pair
+
+        reference, test = window_pair(self.name, reference, test)
         if reference.shape[2] != sum(self._widths):
             raise TrainError(
                 f"{self.name}: windows of {reference.shape[2]} features do not fit the "

@@ -29,6 +29,19 @@ def _writable(array: np.ndarray) -> np.ndarray:
     return array if array.flags.writeable else array.copy()
 
 
+def window_pair(
+    name: str, reference: np.ndarray, test: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(reference, test) as arrays, checked to be windows of one shape ``[B, T, E]``."""
+    reference, test = np.asarray(reference), np.asarray(test)
+    if reference.shape != test.shape or reference.ndim != 3:
+        raise TrainError(
+            f"{name}: reference {reference.shape} and test {test.shape} windows must both be "
+            f"[B, T, E]"
+        )
+    return reference, test
+
+
 class MCNScorer:
     """A trained `MCN` behind the `WindowScorer` protocol (numpy in, numpy out)."""
 
@@ -62,12 +75,7 @@ class MCNScorer:
         """float32 ``[B, T, E]`` reference and test windows -> ``[B]`` probabilities."""
         import torch
 
-        reference, test = np.asarray(reference), np.asarray(test)
-        if reference.shape != test.shape or reference.ndim != 3:
-            raise TrainError(
-                f"{self.name}: reference {reference.shape} and test {test.shape} windows must "
-                f"both be [B, T, E]"
-            )
+        reference, test = window_pair(self.name, reference, test)
         if reference.shape[1] != self.window or reference.shape[2] != self.config.frame_features:
             raise TrainError(
                 f"{self.name}: windows of {reference.shape[1]} x {reference.shape[2]} do not fit "

@@ -29,7 +29,7 @@ from drivelog.train.checkpoint import save_checkpoint
 from drivelog.train.config import MCNConfig, TrainConfig
 from drivelog.train.model import build_model
 from drivelog.train.teach import build_memory
-from tests.factories import make_drive_log, steering_profile
+from tests.factories import course_runs, make_drive_log, steering_profile
 
 torch.set_num_threads(1)
 
@@ -117,16 +117,7 @@ def dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """One course, 3 runs of `COURSE` (runs 2 frames a section longer each), frame shards at
     16 x 24 with the mirrored course (and the pair shards)."""
     root = tmp_path_factory.mktemp("navigate-dataset")
-    for run in range(3):
-        make_drive_log(
-            path=root / "drives" / f"run{run}.mcap",
-            steering_norm=steering_profile([(d, n + 2 * run) for d, n in COURSE]),
-            course_id="course",
-            run_id=f"run{run}",
-            width=96,
-            height=64,
-            seed=run,
-        )
+    course_runs(root / "drives", COURSE)
     dataset = root / "dataset"
     label_drives([root / "drives"], dataset, LabelConfig())
     build_pairs(dataset, PairsConfig(height=HEIGHT, width=WIDTH, augment=("mirror",)))

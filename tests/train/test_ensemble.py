@@ -24,7 +24,7 @@ from drivelog.train.ensemble import (
 )
 from drivelog.train.eval_table import load_detector
 from drivelog.train.scorers import MCNScorer, load_scorer
-from tests.factories import make_drive_log, steering_profile
+from tests.factories import course_runs
 
 torch.set_num_threads(1)
 
@@ -38,16 +38,7 @@ def trained(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     """(drives folder, ensemble run folder): one course, 3 runs, an ensemble of 2 members."""
     root = tmp_path_factory.mktemp("ensemble")
     drives = root / "drives"
-    for run in range(3):
-        make_drive_log(
-            path=drives / f"run{run}.mcap",
-            steering_norm=steering_profile([(d, n + 2 * run) for d, n in SECTIONS]),
-            course_id="course",
-            run_id=f"run{run}",
-            width=96,
-            height=64,
-            seed=run,
-        )
+    course_runs(drives, SECTIONS)
     dataset = root / "dataset"
     label_drives([drives], dataset, LabelConfig())
     build_pairs(dataset, PairsConfig(height=HEIGHT, width=WIDTH, augment=()))

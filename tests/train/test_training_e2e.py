@@ -19,7 +19,7 @@ from drivelog.pairs import PairsConfig, build_pairs
 from drivelog.train.config import TrainConfig, model_preset
 from drivelog.train.scorers import load_scorer
 from drivelog.train.training import LAST_NAME, train_mcn
-from tests.factories import make_drive_log, steering_profile
+from tests.factories import course_runs
 
 torch.set_num_threads(1)
 
@@ -32,16 +32,7 @@ def dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """One course, 3 runs, 3 sections, stereo 96x64 JPEG -> 16x24 model frames, with pairs."""
     root = tmp_path_factory.mktemp("train-e2e")
     drives = root / "drives"
-    for run in range(3):
-        make_drive_log(
-            path=drives / f"run{run}.mcap",
-            steering_norm=steering_profile([(d, n + 2 * run) for d, n in SECTIONS]),
-            course_id="course",
-            run_id=f"run{run}",
-            width=96,
-            height=64,
-            seed=run,
-        )
+    course_runs(drives, SECTIONS)
     dataset = root / "dataset"
     label_drives([drives], dataset, LabelConfig())
     build_pairs(dataset, PairsConfig(height=HEIGHT, width=WIDTH, augment=()))
