@@ -64,12 +64,13 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Run the whole job on the built-in simulator (the README's main command).
 
-        Simulates an office floor (4 courses x 3 runs) for training and a lab building never
-        seen in training (2 courses x 2 runs, clean and perturbed: dim light, camera turned 4
-        degrees) for one-shot testing; labels the sections (SPEC §2), builds pairs with the
-        mirror augmenter, trains the Manager Classifier Network on the CPU, calibrates the
-        SeqSLAM baseline and trains the naive classifier, teaches and repeats every test course
-        and writes OUT/report.html and OUT/report.json. About 10 minutes on 2 cores.
+        Simulates 24 office courses x 3 runs spread over 8 office buildings for training and a
+        lab building never seen in training (2 courses x 2 runs, clean and perturbed: dim
+        light, camera turned 4 degrees) for one-shot testing; labels the sections (SPEC §2),
+        builds pairs (mirror, near-negatives, negatives reaching back, positives entering the
+        end), trains an ensemble of three Manager Classifier Networks on the CPU, calibrates
+        the SeqSLAM baseline and trains the naive classifier, teaches and repeats every test
+        course and writes OUT/report.html and OUT/report.json. About 11 minutes on 2 cores.
 
         Running it again skips what is complete and unchanged; after Ctrl-C it continues where
         it stopped.
