@@ -141,8 +141,9 @@ def evaluate(  # noqa: PLR0917 - typer maps every flag to an argument
             "-m",
             metavar="CKPT",
             help=(
-                "A detector checkpoint: a trained model (best.pt from `drivelog train`) or a "
-                "calibrated seqslam.json. Repeat for rows side by side."
+                "A detector checkpoint: a trained model (best.pt from `drivelog train`), an "
+                "ensemble (ensemble.json from `drivelog train --members K`) or a calibrated "
+                "seqslam.json. Repeat for rows side by side."
             ),
             show_default=False,
         ),

@@ -386,7 +386,8 @@ def repeat(  # noqa: PLR0917 - typer maps every flag to an argument
     model: Annotated[
         Path,
         typer.Option(
-            help="The MCN checkpoint that detects section ends (`drivelog train`).",
+            help="The MCN checkpoint that detects section ends (`drivelog train`: best.pt, "
+            "or ensemble.json of --members K).",
             show_default=False,
         ),
     ],

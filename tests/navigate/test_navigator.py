@@ -105,6 +105,32 @@ def test_the_real_mcn_switches_where_the_closed_loop_replay_does(
     assert 0.0 < min(probabilities) < 0.5 < max(probabilities) < 1.0
 
 
+def test_an_ensemble_file_drives_the_navigator(
+    course: Course, centred_mcn_checkpoint: Path, steer_checkpoint: Path, tmp_path: Path
+) -> None:
+    """`repeat --model ensemble.json`: two copies of one model switch where the model does."""
+    import shutil
+
+    from drivelog.train.ensemble import save_ensemble
+
+    members = []
+    for k in range(2):
+        member = tmp_path / f"member-{k}" / "best.pt"
+        member.parent.mkdir()
+        shutil.copy(centred_mcn_checkpoint, member)
+        members.append(member)
+    save_ensemble(tmp_path / "ensemble.json", members)
+    single = Navigator.from_files(course.memory_path, centred_mcn_checkpoint, steer_checkpoint)
+    both = Navigator.from_files(course.memory_path, tmp_path / "ensemble.json", steer_checkpoint)
+    a = [single.step(images, t) for images, t in _camera(course)]
+    b = [both.step(images, t) for images, t in _camera(course)]
+    assert [r.switched for r in b] == [r.switched for r in a]
+    assert any(r.switched for r in b)
+    for x, y in zip(a, b, strict=True):
+        if x.probability is not None:
+            assert y.probability == pytest.approx(x.probability, abs=1e-5)
+
+
 def test_encoded_images_and_decoded_frames_give_the_same_records(
     course: Course, repeat_run: RepeatRun, mcn_checkpoint: Path, steer_checkpoint: Path
 ) -> None:
