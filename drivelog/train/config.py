@@ -317,8 +317,10 @@ class TrainConfig:
     views: bool = False
     """Each step, the frames of the reference windows and those of the test windows are seen
     through two random cameras (`drivelog.train.views`: shift ~ yaw, exposure, gamma, white
-    balance, noise). On the demo's lab courses this made the perturbed split (dim light, camera
-    turned 4 deg) score like the clean one; it did not raise the clean score."""
+    balance, noise). On the demo's lab courses this made a single model's perturbed split (dim
+    light, camera turned 4 deg) score like its clean one, without raising the clean score; an
+    ensemble of 3 with views passed 7 of 12 lab drives against 10 without, so the demo leaves
+    it off."""
     sections_per_step: int = 1
     """Section batches (8 pairs of one section each, SPEC §5) stacked into one optimizer step.
     1 is the paper's batch. More gives more pairs/s on the CPU but fewer updates per pair: at
