@@ -91,16 +91,7 @@ def camera_models(config: SimConfig) -> dict[str, CameraModel]:
 def plan_courses(config: SimConfig) -> tuple[Course, ...]:
     """Every course's route (raises `SimulateError` when the world cannot hold one)."""
     tangent = nominal_tangent_m(config.variation)
-    return tuple(
-        plan_course(
-            world_layout(config.world, config.building_of(k)),
-            config,
-            k,
-            tangent_m=tangent,
-            building=config.building_of(k),
-        )
-        for k in range(config.courses)
-    )
+    return tuple(plan_course(config, k, tangent_m=tangent) for k in range(config.courses))
 
 
 def run_path(out_dir: Path, course_id: str, run_id: str) -> Path:

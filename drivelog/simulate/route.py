@@ -19,6 +19,7 @@ import numpy as np
 
 from drivelog.errors import SimulateError
 from drivelog.simulate.layout import EAST, NORTH, Layout
+from drivelog.simulate.worlds import world_layout
 
 if TYPE_CHECKING:
     from drivelog.simulate.config import SimConfig
@@ -107,11 +108,11 @@ class _Limits:
     tangent_m: float  # nominal distance from a turn's start to its junction's centre
 
 
-def plan_course(
-    layout: Layout, config: SimConfig, index: int, *, tangent_m: float, building: int = 0
-) -> Course:
-    """The route of course ``index`` (from ``config.seed``) through ``layout`` (the plan of
-    ``building``); `SimulateError` if none fits."""
+def plan_course(config: SimConfig, index: int, *, tangent_m: float) -> Course:
+    """The route of course ``index`` (from ``config.seed``) through the plan of the building it
+    drives (`SimConfig.building_of`); `SimulateError` if none fits."""
+    building = config.building_of(index)
+    layout = world_layout(config.world, building)
     rng = np.random.default_rng([config.seed, 101, index])
     low, high = config.sections
     n_sections = int(rng.integers(low, high + 1))
