@@ -53,14 +53,13 @@ class EnsembleScorer:
     def __init__(self, members: Sequence[MCNScorer], *, source: Path | None = None) -> None:
         if not members:
             raise TrainError("an ensemble needs at least one member")
+
+        def reads(m: MCNScorer) -> tuple[int, int, int, int]:
+            return (m.window, m.config.channels, m.config.height, m.config.width)
+
         first = members[0]
         for member in members[1:]:
-            same = (member.window, member.config.channels, member.config.height) == (
-                first.window,
-                first.config.channels,
-                first.config.height,
-            )
-            if not same or member.config.width != first.config.width:
+            if reads(member) != reads(first):
                 raise TrainError(
                     f"{source or 'ensemble'}: member {member.source} reads other frames or "
                     f"windows than {first.source}; an ensemble's members must share the frame "

@@ -55,13 +55,12 @@ def view_rng(seed: int, step: int) -> np.random.Generator:
 
 
 def draw_camera(rng: np.random.Generator, config: ViewConfig) -> Camera:
-    return Camera(
-        shift=int(rng.integers(-config.shift_px, config.shift_px + 1)),
-        gain=float(np.exp(rng.uniform(-config.gain, config.gain))),
-        gamma=float(np.exp(rng.uniform(-config.gamma, config.gamma))),
-        channel_gain=tuple(float(g) for g in np.exp(rng.normal(0.0, config.white_balance, 3))),  # type: ignore[arg-type]
-        noise=float(rng.uniform(0.0, config.noise)),
-    )
+    shift = int(rng.integers(-config.shift_px, config.shift_px + 1))
+    gain = float(np.exp(rng.uniform(-config.gain, config.gain)))
+    gamma = float(np.exp(rng.uniform(-config.gamma, config.gamma)))
+    red, green, blue = (float(g) for g in np.exp(rng.normal(0.0, config.white_balance, 3)))
+    noise = float(rng.uniform(0.0, config.noise))
+    return Camera(shift, gain, gamma, (red, green, blue), noise)
 
 
 def apply_camera(frames: np.ndarray, camera: Camera, rng: np.random.Generator) -> np.ndarray:
