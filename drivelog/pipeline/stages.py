@@ -201,70 +201,81 @@ def run_pairs(ctx: StageContext) -> tuple[list[str], dict[str, Any]]:
 # --- models ------------------------------------------------------------------------------------
 
 
-def _train(ctx: StageContext, relative: str, config: Any) -> dict[str, Any]:
-    """Train into ``relative``; an interrupted run of the same stage resumes from its last
-    checkpoint (`train_mcn` reproduces the uninterrupted weights), else it starts afresh."""
+def _training_dir(
+    ctx: StageContext, relative: str, config: Any, *, resumable: bool, how: str
+) -> tuple[Path, Any]:
+    """(folder, config) of a training stage: resumed where ``resumable`` (an interrupted run of
+    the same stage: `train_mcn` reproduces the uninterrupted weights), else a fresh folder."""
     import dataclasses
 
-    from drivelog.train.training import LAST_NAME, train_mcn
+    if ctx.resume and resumable:
+        ctx.progress.log(f"resuming {relative}{how}")
+        return ctx.out / relative, dataclasses.replace(config, resume=True)
+    return ctx.fresh_dir(relative), config
 
-    out = ctx.out / relative
-    if ctx.resume and (out / LAST_NAME).is_file():
-        config = dataclasses.replace(config, resume=True)
-        ctx.progress.log(f"resuming {relative} from {LAST_NAME}")
-    else:
-        out = ctx.fresh_dir(relative)
-    result = train_mcn(ctx.out / DATASET_DIR, out, config, progress=ctx.progress)
+
+def _run_summary(ctx: StageContext, result: Any, curve: str) -> dict[str, Any]:
+    """What the stage record keeps of one training run; its warnings go to the stage."""
     for warning in result.warnings:
         ctx.warn(warning)
     last = result.epochs[-1] if result.epochs else None
     return {
-        "name": result.model_config.label or "mcn",
         "checkpoint": str(result.best_checkpoint.relative_to(ctx.out)),
         "steps": result.steps,
         "stopped": result.stopped,
         "precision": result.precision,
         "epochs": [e.to_dict() for e in result.epochs],
         "val_auroc": None if last is None else last.val_auroc,
-        "curve": f"{relative}/training-curve.png",
+        "curve": curve,
+    }
+
+
+def _train(ctx: StageContext, relative: str, config: Any) -> dict[str, Any]:
+    """Train into ``relative``, resuming an interrupted run from its last checkpoint."""
+    from drivelog.train.training import LAST_NAME, train_mcn
+
+    resumable = (ctx.out / relative / LAST_NAME).is_file()
+    out, config = _training_dir(
+        ctx, relative, config, resumable=resumable, how=f" from {LAST_NAME}"
+    )
+    result = train_mcn(ctx.out / DATASET_DIR, out, config, progress=ctx.progress)
+    return {
+        "name": result.model_config.label or "mcn",
+        **_run_summary(ctx, result, f"{relative}/training-curve.png"),
     }
 
 
 def _train_ensemble(ctx: StageContext, relative: str, config: Any, members: int) -> dict[str, Any]:
-    """`_train` for ``members`` seeds: ``relative/member-k`` and ``relative/ensemble.json``."""
-    import dataclasses
-
+    """`_train` for ``members`` seeds: ``relative/member-k`` and ``relative/ensemble.json``
+    (resumed, each member with a last checkpoint continues and the others start)."""
     from drivelog.train.ensemble import ENSEMBLE_NAME, train_ensemble
 
-    out = ctx.out / relative
-    if ctx.resume and out.is_dir():
-        config = dataclasses.replace(config, resume=True)
-        ctx.progress.log(f"resuming {relative}: members with a last checkpoint continue")
-    else:
-        out = ctx.fresh_dir(relative)
+    out, config = _training_dir(
+        ctx,
+        relative,
+        config,
+        resumable=(ctx.out / relative).is_dir(),
+        how=": members with a last checkpoint continue",
+    )
     results = train_ensemble(ctx.out / DATASET_DIR, out, config, members, progress=ctx.progress)
-    for result in results:
-        for warning in result.warnings:
-            ctx.warn(warning)
-    first = results[0]
+    runs = [
+        _run_summary(ctx, r, f"{relative}/member-{k}/training-curve.png")
+        for k, r in enumerate(results)
+    ]
     return {
         "name": f"ensemble of {members}",
+        **runs[0],
         "checkpoint": f"{relative}/{ENSEMBLE_NAME}",
         "steps": sum(r.steps for r in results),
-        "stopped": first.stopped,
-        "precision": first.precision,
-        "epochs": [e.to_dict() for e in first.epochs],
         "members": [
             {
-                "checkpoint": str(r.best_checkpoint.relative_to(ctx.out)),
+                "checkpoint": run["checkpoint"],
                 "seed": config.seed + k,
-                "steps": r.steps,
-                "val_auroc": r.epochs[-1].val_auroc if r.epochs else None,
+                "steps": run["steps"],
+                "val_auroc": run["val_auroc"],
             }
-            for k, r in enumerate(results)
+            for k, run in enumerate(runs)
         ],
-        "val_auroc": first.epochs[-1].val_auroc if first.epochs else None,
-        "curve": f"{relative}/member-0/training-curve.png",
     }
 
 
