@@ -20,11 +20,7 @@ class DefaultCommandGroup(TyperGroup):
             self.default_command
             and args
             and args[0] not in self.commands
-            and args[0]
-            not in (
-                "--help",
-                "-h",
-            )
+            and args[0] not in ("--help", "-h")
         ):
             args = [self.default_command, *args]
         return super().parse_args(ctx, args)
