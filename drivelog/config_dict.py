@@ -1,10 +1,15 @@
-"""Strict ``from_dict`` for the stages' frozen config dataclasses.
+"""Strict ``from_dict`` for the stages' frozen config dataclasses: one rule for every config.
 
 Configs are written into every output (checkpoints, manifests, MCAP metadata, ``meta/info.json``)
 and read back with ``from_dict``; a key the config does not know (written by a newer drivelog, or
-a typo in a TOML file) is an error that names it, never dropped in silence. Each helper raises the
-caller's stage error (``error=``), so a stage's messages stay its own:
+a typo in a TOML file) is an error that names it, where it was read and the valid keys, never
+dropped in silence. Missing keys take their defaults, so an output written before an option
+existed still reads. Each helper raises the caller's stage error (``error=``), so a stage's
+messages stay its own:
 
+- `check_keys`: every key of a mapping is a valid one, else one message for all configs
+  (``WHAT: unknown key(s) A, B; valid keys are ...``); every ``from_dict`` and every TOML table
+  goes through it;
 - `check_choice`: a field's value is one of its choices;
 - `enum_choice`: a string as a member of an enum, or an error listing the members;
 - `config_from_dict`: ``cls(**data)`` once every key is a field (the train and navigate configs,
@@ -18,14 +23,42 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from enum import Enum
-from typing import Any, TypeVar
+from typing import Any, Final, TypeVar
 
 from drivelog.errors import DrivelogError
 
 _T = TypeVar("_T")
 _E = TypeVar("_E", bound=Enum)
+
+
+def field_names(cls: type[Any]) -> tuple[str, ...]:
+    """The field names of dataclass ``cls``, in declaration order."""
+    return tuple(f.name for f in dataclasses.fields(cls))
+
+
+def check_keys(
+    data: Mapping[Any, Any],
+    valid: Iterable[str],
+    what: str,
+    *,
+    error: type[DrivelogError],
+    hint: str = "",
+) -> None:
+    """Raise ``error`` unless every key of ``data`` is in ``valid``.
+
+    ``what`` says what was read and from where (``"[pairs] in run.toml"``, ``"PATH: train
+    config"``); the message lists the unknown keys and then every valid one, in ``valid``'s order,
+    and ends with ``hint`` when given."""
+    names = tuple(valid)
+    unknown = sorted((k for k in data if k not in names), key=str)
+    if unknown:
+        tail = f"; {hint}" if hint else ""
+        raise error(
+            f"{what}: unknown key(s) {', '.join(map(str, unknown))}; "
+            f"valid keys are {', '.join(names)}{tail}"
+        )
 
 
 def check_choice(
@@ -45,18 +78,21 @@ def enum_choice(cls: type[_E], name: str, value: object, *, error: type[Drivelog
         raise error(f"{name} must be one of {choices}, got {value!r}") from err
 
 
+NEWER_DRIVELOG: Final = "written by a newer drivelog? upgrade drivelog or retrain"
+"""`config_from_dict`'s hint: its configs are read back from checkpoints."""
+
+
 def config_from_dict(
-    cls: type[_T], data: Mapping[str, Any], what: str, *, error: type[DrivelogError]
+    cls: type[_T],
+    data: Mapping[str, Any],
+    what: str,
+    *,
+    error: type[DrivelogError],
+    hint: str = NEWER_DRIVELOG,
 ) -> _T:
-    """``cls(**data)``; a key that is no field of ``cls``, or a constructor's `TypeError`, is
-    ``error`` (``what: ...``)."""
-    known = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
-    unknown = sorted(set(data) - known)
-    if unknown:
-        raise error(
-            f"{what}: unknown field(s) {', '.join(unknown)}; written by a newer drivelog? "
-            f"upgrade drivelog or retrain"
-        )
+    """``cls(**data)``; a key that is no field of ``cls`` (`check_keys`), or a constructor's
+    `TypeError`, is ``error`` (``what: ...``)."""
+    check_keys(data, field_names(cls), what, error=error, hint=hint)
     try:
         return cls(**data)
     except TypeError as err:
@@ -78,13 +114,7 @@ def typed_fields(
     if not isinstance(data, Mapping):
         raise error(f"{what} must be a mapping, got {type(data).__name__}")
     defaults = cls()
-    names = [f.name for f in dataclasses.fields(cls)]
-    unknown = sorted(set(data) - set(names), key=str)
-    if unknown:
-        raise error(
-            f"{what}: unknown key(s) {', '.join(map(str, unknown))}; "
-            f"known keys are {', '.join(names)}"
-        )
+    check_keys(data, field_names(cls), what, error=error)
     return {
         name: _typed(item or what, name, value, getattr(defaults, name), error)
         for name, value in data.items()

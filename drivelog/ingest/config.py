@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Final
 
+from drivelog.config_dict import check_keys, field_names
 from drivelog.contracts.drive_log import (
     CHUNK_COMPRESSIONS,
     DEFAULT_JPEG_QUALITY,
@@ -37,15 +38,6 @@ FORMATS: Final = (
 JPEG_CHECKS: Final = ("structure", "decode", "none")
 TIME_SOURCES: Final = ("header", "log")
 DEFAULT_REORDER_WINDOW_S: Final = 1.0
-
-
-def _check_keys(data: dict[str, Any], known: set[str], where: str) -> None:
-    unknown = sorted(set(data) - known)
-    if unknown:
-        raise IngestError(
-            f"{where}: unknown key{'s' if len(unknown) > 1 else ''} {', '.join(unknown)}; "
-            f"known keys are {', '.join(sorted(known))}"
-        )
 
 
 @dataclass(frozen=True, slots=True)
@@ -89,7 +81,7 @@ class TopicMapping:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], *, where: str = "mapping") -> TopicMapping:
-        _check_keys(data, set(cls.__dataclass_fields__), where)
+        check_keys(data, field_names(cls), where, error=IngestError)
         values = dict(data)
         cameras = values.pop("cameras", ())
         bad = [k for k, v in values.items() if not isinstance(v, str)]
@@ -234,7 +226,7 @@ class IngestConfig:
     @classmethod
     def from_dict(cls, data: dict[str, Any], *, where: str = "ingest") -> IngestConfig:
         """Build from a TOML/JSON table; unknown keys and wrong types are errors naming them."""
-        _check_keys(data, set(cls.__dataclass_fields__), where)
+        check_keys(data, field_names(cls), where, error=IngestError)
         values = dict(data)
         if "mapping" in values:
             if not isinstance(values["mapping"], dict):
@@ -276,7 +268,7 @@ class IngestConfig:
 def calibration_from_dict(data: Any, *, where: str) -> SteeringCalibration:
     if not isinstance(data, dict):
         raise IngestError(f"{where} must be a table with raw_left, raw_center, raw_right")
-    _check_keys(data, {"raw_left", "raw_center", "raw_right"}, where)
+    check_keys(data, ("raw_left", "raw_center", "raw_right"), where, error=IngestError)
     try:
         return SteeringCalibration.from_dict(data)
     except ContractError as err:

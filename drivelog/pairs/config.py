@@ -7,10 +7,12 @@ change of split or seed does not re-decode every frame.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass
 from enum import StrEnum
 from typing import Any, Final
 
+from drivelog.config_dict import check_keys, field_names, typed_fields
 from drivelog.contracts.shards import (
     DEFAULT_HEIGHT,
     DEFAULT_WIDTH,
@@ -132,11 +134,26 @@ class PairsConfig:
         return data
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> PairsConfig:
-        known = {f.name for f in fields(cls)}
-        values = {k: v for k, v in data.items() if k in known}
-        if "augment" in values:
-            values["augment"] = tuple(values["augment"])
+    def from_dict(cls, data: Mapping[str, Any], *, where: str = "pairs config") -> PairsConfig:
+        """Strict inverse of `to_dict`: an unknown key or a wrongly typed value is an error
+        naming it (`drivelog.config_dict`); a missing key takes its default (a manifest written
+        before the option existed). ``augment`` is a list of augmenters or a comma-separated
+        string (``"mirror,crop"``); ``where`` names the source in messages."""
+        if not isinstance(data, Mapping):
+            raise PairsError(f"{where} must be a mapping, got {type(data).__name__}")
+        augment = data.get("augment")
+        rest = {k: v for k, v in data.items() if k != "augment"}
+        check_keys(data, field_names(cls), where, error=PairsError)
+        values = typed_fields(cls, rest, where, error=PairsError)
+        if isinstance(augment, str):
+            values["augment"] = parse_augment(augment)
+        elif isinstance(augment, list | tuple) and all(isinstance(a, str) for a in augment):
+            values["augment"] = tuple(augment)
+        elif "augment" in data:
+            raise PairsError(
+                f"{where} augment = {augment!r} should be a list of augmenters, e.g. "
+                '["mirror", "near-neg"]'
+            )
         return cls(**values)
 
     def frame_config(self) -> dict[str, Any]:

@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from drivelog.config_dict import check_keys, field_names
 from drivelog.errors import DrivelogError, PipelineError
 from drivelog.io.paths import check_name
 
@@ -38,22 +39,14 @@ STAGES = ("drives", "label", "pairs", "train", "baselines", "eval", "report")
 """The stages in order; `drivelog run --from STAGE` forces a stage and every later one."""
 
 
-def _check_keys(table: dict[str, Any], known: set[str], where: str) -> None:
-    unknown = sorted(set(table) - known)
-    if unknown:
-        raise PipelineError(
-            f"{where}: unknown key(s) {', '.join(unknown)}; "
-            f"known keys are {', '.join(sorted(known))}"
-        )
+def _check_keys(table: dict[str, Any], valid: tuple[str, ...], where: str) -> None:
+    check_keys(table, valid, where, error=PipelineError)
 
 
-def _field_names(cls: type) -> set[str]:
-    return {f.name for f in dataclasses.fields(cls)}
-
-
-def _build(cls: Any, table: dict[str, Any], where: str) -> Any:
-    """``cls.from_dict(table)``: unknown keys refused, stage errors prefixed with ``where``."""
-    _check_keys(table, _field_names(cls), where)
+def _build(cls: Any, table: dict[str, Any], where: str, *, extra: tuple[str, ...] = ()) -> Any:
+    """``cls.from_dict(table)``: unknown keys refused, stage errors prefixed with ``where``.
+    ``extra``: the table's own keys the caller took out before (listed among the valid ones)."""
+    _check_keys(table, (*field_names(cls), *extra), where)
     try:
         return cls.from_dict(dict(table))
     except DrivelogError as err:
@@ -147,7 +140,7 @@ class PipelineConfig:
         return {}
 
 
-def _train_config(table: dict[str, Any], where: str) -> Any:
+def _train_config(table: dict[str, Any], where: str, *, extra: tuple[str, ...] = ()) -> Any:
     from drivelog.train.config import MCNConfig, TrainConfig, model_preset
 
     table = dict(table)
@@ -155,7 +148,7 @@ def _train_config(table: dict[str, Any], where: str) -> Any:
     overrides = table.pop("model_options", {})
     try:
         if isinstance(model, str):
-            _check_keys(overrides, _field_names(MCNConfig), f"{where}.model_options")
+            _check_keys(overrides, field_names(MCNConfig), f"{where}.model_options")
             table["model"] = model_preset(model, **overrides).to_dict()
         elif isinstance(model, dict):
             table["model"] = model
@@ -163,11 +156,21 @@ def _train_config(table: dict[str, Any], where: str) -> Any:
             raise PipelineError(f"{where}: model must be a preset name or a table")
     except DrivelogError as err:
         raise PipelineError(f"{where}: {err}") from err
-    return _build(TrainConfig, table, where)
+    return _build(TrainConfig, table, where, extra=("model_options", *extra))
 
 
 def parse_config(data: dict[str, Any], *, base: Path, source: str = "") -> PipelineConfig:
-    """Build a `PipelineConfig` from parsed TOML; relative paths resolve against ``base``."""
+    """Build a `PipelineConfig` from parsed TOML; relative paths resolve against ``base``.
+    A `PipelineError` names ``source`` (the TOML file) first, where given."""
+    try:
+        return _parse_config(data, base=base, source=source)
+    except PipelineError as err:
+        if not source:
+            raise
+        raise PipelineError(f"{source}: {err}") from err
+
+
+def _parse_config(data: dict[str, Any], *, base: Path, source: str) -> PipelineConfig:
     from drivelog.ingest import IngestConfig
     from drivelog.label import LabelConfig
     from drivelog.pairs import PairsConfig
@@ -175,11 +178,11 @@ def parse_config(data: dict[str, Any], *, base: Path, source: str = "") -> Pipel
 
     _check_keys(
         data,
-        {"pipeline", "ingest", "simulate", "label", "pairs", "train", "baselines", "eval"},
-        source or "config",
+        ("pipeline", "ingest", "simulate", "label", "pairs", "train", "baselines", "eval"),
+        "top-level tables",
     )
     pipeline = dict(data.get("pipeline", {}))
-    _check_keys(pipeline, {"out", "jobs"}, "[pipeline]")
+    _check_keys(pipeline, ("out", "jobs"), "[pipeline]")
     out_dir = Path(_resolve(str(pipeline.get("out", "drivelog-run")), base))
     jobs = int(pipeline.get("jobs", 2))
 
@@ -196,7 +199,7 @@ def parse_config(data: dict[str, Any], *, base: Path, source: str = "") -> Pipel
         if not sources:
             raise PipelineError("[ingest]: give sources = [...] (paths or globs of recordings)")
         mapping_file = table.pop("mapping", None) if isinstance(table.get("mapping"), str) else None
-        ingest_config = _build(IngestConfig, table, "[ingest]")
+        ingest_config = _build(IngestConfig, table, "[ingest]", extra=("sources", "test_sources"))
         if mapping_file is not None:
             from drivelog.ingest import load_mapping_file
 
@@ -222,7 +225,9 @@ def parse_config(data: dict[str, Any], *, base: Path, source: str = "") -> Pipel
                 raise PipelineError(f"[simulate.{name}]: role must be train or test, got {role!r}")
             fleets.append(
                 FleetPlan(
-                    name=name, role=role, config=_build(SimConfig, table, f"[simulate.{name}]")
+                    name=name,
+                    role=role,
+                    config=_build(SimConfig, table, f"[simulate.{name}]", extra=("role",)),
                 )
             )
         if not any(f.role == "train" for f in fleets):
@@ -233,7 +238,7 @@ def parse_config(data: dict[str, Any], *, base: Path, source: str = "") -> Pipel
         )
 
     baselines_table = dict(data.get("baselines", {}))
-    _check_keys(baselines_table, {"seqslam", "naive", "naive_train"}, "[baselines]")
+    _check_keys(baselines_table, ("seqslam", "naive", "naive_train"), "[baselines]")
     naive_train = _train_config(
         {"model": "naive", **dict(baselines_table.get("naive_train", {}))},
         "[baselines.naive_train]",
@@ -243,7 +248,7 @@ def parse_config(data: dict[str, Any], *, base: Path, source: str = "") -> Pipel
     if not isinstance(members, int) or isinstance(members, bool) or not 1 <= members <= 16:
         raise PipelineError(f"[train]: members must be a whole number 1..16, got {members!r}")
     eval_table = dict(data.get("eval", {}))
-    _check_keys(eval_table, {"pairs", "plots"}, "[eval]")
+    _check_keys(eval_table, ("pairs", "plots"), "[eval]")
     pairs: list[tuple[str, str]] = []
     for k, entry in enumerate(eval_table.get("pairs", [])):
         if not isinstance(entry, dict) or set(entry) != {"teach", "repeat"}:
@@ -256,7 +261,7 @@ def parse_config(data: dict[str, Any], *, base: Path, source: str = "") -> Pipel
         fleets=tuple(fleets),
         label=_build(LabelConfig, dict(data.get("label", {})), "[label]"),
         pairs=_build(PairsConfig, dict(data.get("pairs", {})), "[pairs]"),
-        train=_train_config(train_table, "[train]"),
+        train=_train_config(train_table, "[train]", extra=("members",)),
         train_members=members,
         baselines=BaselinesPlan(
             seqslam=bool(baselines_table.get("seqslam", True)),

@@ -16,7 +16,7 @@ import math
 from dataclasses import dataclass
 from typing import Any, Final, Literal, TypeVar, get_args
 
-from drivelog.config_dict import check_choice, config_from_dict
+from drivelog.config_dict import check_choice, check_keys, config_from_dict, field_names
 from drivelog.errors import TrainError
 
 Extractor = Literal["conv2d", "conv3d", "none"]
@@ -290,6 +290,7 @@ def model_preset(name: str, **overrides: Any) -> MCNConfig:
     key = {k.lower(): k for k in PRESETS}.get(name.lower())
     if key is None:
         raise TrainError(f"unknown model {name!r}; choose one of {', '.join(PRESETS)}")
+    check_keys(overrides, field_names(MCNConfig), f"model {key}", error=TrainError)
     return MCNConfig(**{**PRESETS[key], **overrides})
 
 

@@ -30,11 +30,19 @@ def test_round_trips_through_a_dict() -> None:
 
 
 def test_unknown_keys_are_errors_naming_them() -> None:
-    with pytest.raises(IngestError, match=r"ingest: unknown keys fsp, split_gap; known keys"):
+    with pytest.raises(
+        IngestError,
+        match=r"ingest: unknown key\(s\) fsp, split_gap; valid keys are format, mapping,",
+    ):
         IngestConfig.from_dict({"fsp": 30, "split_gap": 2})
-    with pytest.raises(IngestError, match=r"ingest.mapping: unknown key lefft"):
+    with pytest.raises(
+        IngestError, match=r"ingest.mapping: unknown key\(s\) lefft; valid keys are left, right,"
+    ):
         IngestConfig.from_dict({"mapping": {"lefft": "/x"}})
-    with pytest.raises(IngestError, match=r"calibration: unknown key raw_middle"):
+    with pytest.raises(
+        IngestError,
+        match=r"calibration: unknown key\(s\) raw_middle; valid keys are raw_left, raw_center",
+    ):
         IngestConfig.from_dict({"calibration": {"raw_left": -1, "raw_middle": 0, "raw_right": 1}})
 
 
@@ -73,7 +81,9 @@ def test_the_example_mapping_file_loads(tmp_path: Path) -> None:
     assert loaded.calibration is not None
     bad = tmp_path / "bad.toml"
     bad.write_text('left = "/l"\nsteer = "/s"\n')
-    with pytest.raises(IngestError, match=r"bad.toml: unknown key steer"):
+    with pytest.raises(
+        IngestError, match=r"bad.toml: unknown key\(s\) steer; valid keys are left,"
+    ):
         load_mapping_file(bad)
     bad.write_text("left = \n")
     with pytest.raises(IngestError, match=r"bad.toml: not valid TOML"):

@@ -106,7 +106,7 @@ def test_configs_are_checked_and_round_trip() -> None:
         SteerTrainConfig(val_fraction=1.0)
     with pytest.raises(TrainError, match="split must be one of run, course, block"):
         SteerTrainConfig(split="frame")  # type: ignore[arg-type]
-    with pytest.raises(TrainError, match="unknown field"):
+    with pytest.raises(TrainError, match=r"unknown key\(s\) dropout; valid keys are"):
         SteerModelConfig.from_dict({**config.model.to_dict(), "dropout": 0.5})
 
 

@@ -119,7 +119,7 @@ def test_files_that_are_not_checkpoints(tmp_path: Path) -> None:
     data = torch.load(_save(tmp_path / "model.pt"), weights_only=True)
     data["model_config"]["dropout"] = 0.1
     torch.save(data, newer)
-    with pytest.raises(TrainError, match="unknown field"):
+    with pytest.raises(TrainError, match=r"unknown key\(s\) dropout; valid keys are extractor,"):
         load_checkpoint(newer)
 
 

@@ -423,7 +423,7 @@ def test_configs_round_trip_through_dicts() -> None:
     assert MCNConfig.from_dict(model.to_dict()) == model
     train = TrainConfig(model=model, epochs=3, max_minutes=2.5, precision="fp32")
     assert TrainConfig.from_dict(train.to_dict()) == train
-    with pytest.raises(TrainError, match="unknown field"):
+    with pytest.raises(TrainError, match=r"unknown key\(s\) dropout; valid keys are extractor,"):
         MCNConfig.from_dict({**model.to_dict(), "dropout": 0.5})
 
 

@@ -66,7 +66,10 @@ def test_overrides_merge_base_preset_and_entry(tmp_path: Path) -> None:
         ({"config": [{"name": "a"}, {"name": "a"}]}, "used twice: a"),
         ({"config": [{"name": "a", "colour": 1}]}, "config a has unknown key.*colour"),
         ({"config": [{"name": "a", "preset": "nope"}]}, "config a: unknown model 'nope'"),
-        ({"config": [{"name": "a", "model": {"layerz": 4}}]}, "config a: .*unknown field.*layerz"),
+        (
+            {"config": [{"name": "a", "model": {"layerz": 4}}]},
+            "config a: .*unknown key.*layerz; valid keys are extractor",
+        ),
         ({"config": [{"name": "a", "train": {"model": {}}}]}, "put model fields under model"),
         ({"baselines": ["orb"]}, "baselines must be a list drawn from"),
         ({"pair": [{"teach": "a.mcap"}]}, "pair 1 needs both teach and repeat"),
