@@ -4,7 +4,10 @@
 
     GET  /api/dataset                      courses, their runs (status, sequence, corrected?)
     GET  /api/runs/COURSE/RUN              steering, thresholds, sections, the run's correction
-    GET  /api/runs/COURSE/RUN/frames/N.jpg frame N's image (camera ?camera=K), JPEG from the log
+    GET  /api/runs/COURSE/RUN/frames/N.jpg frame N's image (camera ?camera=K), JPEG from the log;
+                                           ?size=model: a PNG at the model's size (what it sees)
+    GET  /api/runs/COURSE/RUN/pairs        the pairs of section ?section=K (``pairs build``)
+    GET  /api/pairs/ID.png                 pair ID: reference window above test window
     GET  /api/overrides                    meta/overrides.json (an empty one where there is none)
     PUT  /api/overrides                    validate and save it (atomically); 422 says what is wrong
     GET  /api/consistency                  every course's sequences with the saved corrections
@@ -27,6 +30,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 from urllib.parse import parse_qs, unquote, urlsplit
 
+import numpy as np
+
 from drivelog.contracts.dataset import INFO_PATH, Direction, RunStatus
 from drivelog.contracts.overrides import OVERRIDES_PATH, Overrides, OverridesError, RunOverride
 from drivelog.errors import DrivelogError
@@ -38,6 +43,7 @@ from drivelog.label.overrides import (
     read_overrides,
     write_overrides,
 )
+from drivelog.review.pairs import DEFAULT_SHOWN, MAX_SHOWN, PairsView
 
 if TYPE_CHECKING:
     from drivelog.io.dataset import Dataset
@@ -129,6 +135,7 @@ class ReviewApi:
     _readers: dict[tuple[str, str], tuple[threading.Lock, DriveLogReader]] = field(
         default_factory=dict
     )
+    _pairs: PairsView | None = None
 
     def __post_init__(self) -> None:
         self.root = Path(self.root).resolve()
@@ -137,6 +144,7 @@ class ReviewApi:
             if not self.eval_dir.is_dir():
                 raise ApiError(404, f"{self.eval_dir}: no such eval folder; pass --eval EVAL_DIR")
         self.dataset()  # a folder that is no dataset fails here, before the server starts
+        self._pairs = PairsView(self.root)
 
     # -- the dataset -------------------------------------------------------------------------
     def dataset(self) -> Dataset:
@@ -222,8 +230,15 @@ class ReviewApi:
             return json_response(self.describe_run(route[1], route[2]))
         if len(route) == 5 and route[0] == "runs" and route[3] == "frames" and method == "GET":
             camera = query.get("camera", ["0"])[0]
-            return self.frame(route[1], route[2], route[4], camera)
-        if route and route[0] in {"dataset", "overrides", "consistency", "runs", "eval"}:
+            size = query.get("size", ["full"])[0]
+            return self.frame(route[1], route[2], route[4], camera, size)
+        if len(route) == 4 and route[0] == "runs" and route[3] == "pairs" and method == "GET":
+            section = query.get("section", ["0"])[0]
+            shown = query.get("shown", [str(DEFAULT_SHOWN)])[0]
+            return json_response(self.section_pairs(route[1], route[2], section, shown))
+        if len(route) == 2 and route[0] == "pairs" and method == "GET":
+            return self.pair_image(route[1])
+        if route and route[0] in {"dataset", "overrides", "consistency", "runs", "eval", "pairs"}:
             raise ApiError(405, f"{method} is not allowed on {url.path}")
         raise ApiError(404, f"no such API path {url.path!r}")
 
@@ -385,8 +400,57 @@ class ReviewApi:
                 return {"course_id": row.course_id, "run_id": row.run_id}
         return None
 
-    def frame(self, course_id: str, run_id: str, name: str, camera_text: str) -> Response:
+    # -- the pairs built from the labels (`drivelog pairs build`) ------------------------------
+    def _pairs_view(self) -> PairsView:
+        assert self._pairs is not None  # made in __post_init__
+        return self._pairs
+
+    def section_pairs(
+        self, course_id: str, run_id: str, section_text: str, shown_text: str
+    ) -> dict[str, Any]:
+        """A section's pairs: counts by kind and split, a few of each kind (this run's first),
+        ``{"built": false, "hint": ...}`` before `pairs build` (and after a `drivelog label`,
+        which removes the pairs of the sections it replaces)."""
         row = self._drive_row(course_id, run_id)
+        view = self._pairs_view()
+        if not view.built():
+            return {
+                "built": False,
+                "hint": (
+                    "no pairs built from these sections yet (`drivelog label` removes the old "
+                    f"ones): run `drivelog pairs build {self.root}`"
+                ),
+            }
+        sections = self.dataset().sections
+        own = sections[(sections.course_id == course_id) & (sections.run_id == run_id)]
+        if not section_text.isdigit() or int(section_text) >= len(own):
+            raise ApiError(
+                400,
+                f"section {section_text!r}: run {run_id} of course {course_id} has sections "
+                f"0..{len(own) - 1}",
+            )
+        if not shown_text.isdigit() or not 0 < int(shown_text) <= MAX_SHOWN:
+            raise ApiError(400, f"shown {shown_text!r}: ask for 1..{MAX_SHOWN} pairs of a kind")
+        return view.section(row.course_id, row.run_id, int(section_text), int(shown_text))
+
+    def pair_image(self, name: str) -> Response:
+        stem = name.removesuffix(".png")
+        if not stem.isdigit() or stem == name:
+            raise ApiError(400, f"pair {name!r}: ask for /api/pairs/ID.png with ID a pair id")
+        view = self._pairs_view()
+        if not view.built():
+            raise ApiError(404, f"no pairs built yet: run `drivelog pairs build {self.root}`")
+        pair = view.pair(int(stem))
+        if pair is None:
+            raise ApiError(404, f"no pair {stem} in {self.root / 'pairs'}")
+        return Response(200, "image/png", view.pair_png(pair), (("Cache-Control", "max-age=60"),))
+
+    def frame(
+        self, course_id: str, run_id: str, name: str, camera_text: str, size: str = "full"
+    ) -> Response:
+        row = self._drive_row(course_id, run_id)
+        if size not in {"full", "model"}:
+            raise ApiError(400, f"size {size!r}: ask for size=full (JPEG) or size=model (PNG)")
         stem = name.removesuffix(".jpg")
         if not stem.isdigit():
             raise ApiError(400, f"frame {name!r}: ask for frames/N.jpg with N a frame index")
@@ -404,11 +468,44 @@ class ReviewApi:
         with lock:
             frame = next(reader.iter_frames(index, index + 1))
         image = frame.images[int(camera_text)]
+        if size == "model":
+            return self._model_frame(image, reader)
         if not image.startswith(b"\xff\xd8"):  # a PNG drive log: serve it as JPEG all the same
             from drivelog.io.images import decode_bgr, encode_jpeg
 
             image = encode_jpeg(decode_bgr(image), 90)
         return Response(200, "image/jpeg", image, (("Cache-Control", "max-age=3600"),))
+
+    def _model_size(self) -> tuple[int, int]:
+        """(height, width) the frame shards hold, else the default model size (SPEC §4)."""
+        from drivelog.contracts.shards import DEFAULT_HEIGHT, DEFAULT_WIDTH, FRAMES_DIR
+
+        manifest = self.root / FRAMES_DIR / "manifest.json"
+        if manifest.is_file():
+            try:
+                data = json.loads(manifest.read_text())
+                return int(data["height"]), int(data["width"])
+            except (OSError, ValueError, KeyError, TypeError):
+                pass
+        return DEFAULT_HEIGHT, DEFAULT_WIDTH
+
+    def _model_frame(self, image: bytes, reader: DriveLogReader) -> Response:
+        """One camera image decoded to the model's size, as a lossless PNG."""
+        import cv2
+
+        from drivelog.io.images import ImageDecodeError, decode_model_size
+
+        height, width = self._model_size()
+        meta = reader.meta
+        source = (meta.image_width, meta.image_height) if meta.image_width else None
+        try:
+            rgb = decode_model_size(image, height, width, source_size=source)
+        except ImageDecodeError as err:
+            raise ApiError(500, f"{reader.path}: an undecodable image ({err})") from err
+        ok, data = cv2.imencode(".png", np.ascontiguousarray(rgb[:, :, ::-1]))
+        if not ok:  # pragma: no cover - OpenCV encodes any uint8 image
+            raise ApiError(500, "cannot encode the frame as PNG")
+        return Response(200, "image/png", bytes(data), (("Cache-Control", "max-age=3600"),))
 
     def _reader(
         self, course_id: str, run_id: str, row: DriveRow

@@ -1,9 +1,15 @@
 """The HTTP server of `drivelog review`: the API (`drivelog.review.api`) and the static page.
 
 Built on the standard library's threading HTTP server: a local, single-user tool bound to
-127.0.0.1 by default, with nothing to install. ``/`` is ``static/index.html``; ``/static/NAME``
-is a file of the package's ``static/`` folder (resolved inside it, nothing else is served);
-``/api/...`` is the API.
+127.0.0.1 by default, with nothing to install (the project's dependency list is fixed; a web
+framework would add one for routing a dozen paths). What a framework would otherwise give, here:
+one thread per connection (a slow frame read never stalls the page), a bounded request body
+(`MAX_BODY_BYTES`; a bad or short Content-Length is a 400), a socket timeout per connection
+(`REQUEST_TIMEOUT_S`), every failure answered as one JSON line (an unexpected one as a 500 that
+names the path, never a dropped connection), and Ctrl-C closing the socket and the open drive
+logs. ``/`` is ``static/index.html``; ``/static/NAME`` is a file of the package's ``static/``
+folder (resolved inside it, nothing else is served); ``/api/...`` is the API, which reads only
+files the dataset names.
 """
 
 from __future__ import annotations
@@ -27,6 +33,7 @@ if TYPE_CHECKING:
 STATIC_DIR = Path(__file__).with_name("static")
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8765
+REQUEST_TIMEOUT_S = 60.0
 
 
 class ReviewError(DrivelogError):
@@ -59,6 +66,7 @@ class _Handler(BaseHTTPRequestHandler):
     api: ClassVar[ReviewApi]
     server_version = "drivelog-review"
     protocol_version = "HTTP/1.1"
+    timeout = REQUEST_TIMEOUT_S  # a client that stops sending mid-request frees its thread
 
     def log_message(self, format: str, *args: Any) -> None:  # noqa: A002 - the base's name
         """Quiet: one line per request would bury the address line."""
@@ -75,15 +83,37 @@ class _Handler(BaseHTTPRequestHandler):
             with contextlib.suppress(BrokenPipeError, ConnectionResetError):
                 self.wfile.write(response.body)
 
+    def _refuse(self, status: int, message: str) -> None:
+        """Answer with a one-line error and drop the connection (its body is left unread)."""
+        self._send(json_response({"error": message}, status))
+        self.close_connection = True
+
     def _body(self) -> bytes | None:
-        length = int(self.headers.get("Content-Length") or 0)
-        if length > MAX_BODY_BYTES:
-            self._send(json_response({"error": "request body too large"}, 413))
-            self.close_connection = True
+        text = (self.headers.get("Content-Length") or "0").strip()
+        if not text.isdigit():
+            self._refuse(400, f"Content-Length {text!r} is not a byte count")
             return None
-        return self.rfile.read(length) if length else b""
+        length = int(text)
+        if length > MAX_BODY_BYTES:
+            self._refuse(413, f"the request body is over {MAX_BODY_BYTES >> 20} MiB")
+            return None
+        body = self.rfile.read(length) if length else b""
+        if len(body) != length:
+            self._refuse(400, f"the request body ended after {len(body)} of {length} bytes")
+            return None
+        return body
 
     def _dispatch(self) -> None:
+        try:
+            self._answer()
+        except (BrokenPipeError, ConnectionResetError, TimeoutError):
+            self.close_connection = True
+        except Exception as err:  # noqa: BLE001 - one request's fault must not kill the server
+            message = f"{type(err).__name__}: {' '.join(str(err).split())}"
+            with contextlib.suppress(OSError):
+                self._refuse(500, f"drivelog review failed on {self.path} ({message}); report it")
+
+    def _answer(self) -> None:
         path = unquote(self.path.split("?", 1)[0])
         if path.startswith("/api/"):
             body = self._body() if self.command in {"PUT", "POST"} else b""

@@ -51,3 +51,30 @@ def served(workspace: Path) -> Iterator[str]:
     finally:
         server.shutdown()
         server.server_close()
+
+
+@pytest.fixture(scope="session")
+def paired(simulated: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A copy of ``simulated`` whose dataset has its pairs built (mirror and near-negatives)."""
+    root = tmp_path_factory.mktemp("paired") / "w"
+    shutil.copytree(simulated, root)
+    result = runner.invoke(app, ["pairs", "build", str(root / "ds"), "-q", "-j", "1"])
+    assert result.exit_code in {0, 3}, result.output
+    return root
+
+
+@pytest.fixture
+def paired_workspace(paired: Path, tmp_path: Path) -> Path:
+    shutil.copytree(paired, tmp_path / "p")
+    return tmp_path / "p"
+
+
+@pytest.fixture
+def paired_served(paired_workspace: Path) -> Iterator[str]:
+    """The server over ``paired_workspace/ds``; yields its base URL."""
+    server, url = start_in_thread(paired_workspace / "ds", ReviewConfig(port=0))
+    try:
+        yield url
+    finally:
+        server.shutdown()
+        server.server_close()

@@ -16,7 +16,10 @@ const state = {
   playing: false,
   consistency: {},
   eval: null, // the eval result shown (--eval)
+  pairs: null, // the selected section's pairs (drivelog pairs build)
+  pairsKey: "",
 };
+const KIND_COLOURS = { positive: "#2e7d32", negative: "#c62828", "near-negative": "#bc4c00" };
 
 const $ = (id) => document.getElementById(id);
 const keyOf = (course, run) => `${course}/${run}`;
@@ -268,6 +271,7 @@ function drawTrace() {
     ctx.fillText(`${label} ±${value}`, width - 70, y(value) - 3);
   }
   ctx.setLineDash([]);
+  drawPairWindows(ctx, x, height);
   ctx.strokeStyle = "#b0b8c0";
   ctx.beginPath(); ctx.moveTo(0, y(0)); ctx.lineTo(width, y(0)); ctx.stroke();
   ctx.strokeStyle = "#1d232a";
@@ -278,6 +282,83 @@ function drawTrace() {
   ctx.strokeStyle = "#c62828";
   ctx.lineWidth = 2;
   ctx.beginPath(); ctx.moveTo(x(state.frame + 0.5), 0); ctx.lineTo(x(state.frame + 0.5), height); ctx.stroke();
+}
+
+function drawPairWindows(ctx, x, height) {
+  // the windows of the listed pairs that lie in this run: test windows filled, reference outlined
+  const p = state.pairs;
+  if (!p || !p.built || p.course_id !== state.run.course_id) return;
+  const runId = state.run.run_id;
+  p.pairs.forEach((pair, k) => {
+    const row = height - 8 - (k % 4) * 5;
+    ctx.fillStyle = ctx.strokeStyle = KIND_COLOURS[pair.kind] || "#444";
+    if (pair.test_run === runId) {
+      ctx.fillRect(x(pair.test_start), row, x(pair.test_start + p.window_frames) - x(pair.test_start), 4);
+    }
+    if (pair.ref_run === runId) {
+      ctx.lineWidth = 1;
+      ctx.strokeRect(x(pair.ref_start), row, x(pair.ref_start + p.window_frames) - x(pair.ref_start), 4);
+    }
+  });
+}
+
+// -- the pairs built from the labels ----------------------------------------------------------
+async function loadPairs() {
+  const run = state.run;
+  const key = `${run.course_id}/${run.run_id}/${state.selected}`;
+  if (key === state.pairsKey || state.selected >= run.sections.length) return;
+  state.pairsKey = key;
+  $("pairs-section").textContent = String(state.selected);
+  try {
+    const path = `/api/runs/${encodeURIComponent(run.course_id)}/${encodeURIComponent(run.run_id)}/pairs?section=${state.selected}`;
+    const data = await api("GET", path);
+    if (state.pairsKey !== key) return; // another section was picked meanwhile
+    state.pairs = data;
+  } catch (err) {
+    state.pairs = null;
+    $("pairs-summary").textContent = `pairs: ${err.message}`;
+    $("pairs-list").innerHTML = "";
+    return;
+  }
+  renderPairs();
+  drawTrace();
+}
+
+function renderPairs() {
+  const p = state.pairs;
+  const summary = $("pairs-summary");
+  const list = $("pairs-list");
+  list.innerHTML = "";
+  summary.className = "";
+  if (!p.built) { summary.textContent = p.hint; return; }
+  const counts = Object.entries(p.counts)
+    .map(([kind, n]) => `${n.train + n.val} ${kind} (${n.train} train, ${n.val} val)`).join(", ");
+  const augmented = Object.entries(p.augmented).map(([c, n]) => `${n} in ${c}`).join(", ");
+  summary.textContent = `${p.total} pairs: ${counts}; ${p.involving_run} involve run ${state.run.run_id}` +
+    (augmented ? `; augmented courses: ${augmented}` : "") + `. Shown: ${p.pairs.length}, this run's first.`;
+  if (current().sectionsChanged) summary.textContent += " (pairs are of the labelled sections, not the unsaved edits)";
+  for (const pair of p.pairs) {
+    const card = document.createElement("div");
+    card.className = `pair ${pair.kind}`;
+    const caption = document.createElement("div");
+    caption.className = "caption";
+    const last = (start) => start + p.window_frames - 1;
+    caption.innerHTML = `<b>${pair.kind}</b> #${pair.pair_id} · ${pair.split} · ` +
+      `ref ${pair.ref_run} @${pair.ref_start}..${last(pair.ref_start)} · ` +
+      `test ${pair.test_run} @${pair.test_start}..${last(pair.test_start)}`;
+    caption.title = "open the test window's run at the window";
+    caption.onclick = () => {
+      const frame = pair.test_start + p.window_frames - 1;
+      if (pair.test_run === state.run.run_id) { setFrame(frame); return; }
+      openRun(state.run.course_id, pair.test_run).then(() => setFrame(frame));
+    };
+    const img = document.createElement("img");
+    img.alt = `${pair.kind} pair ${pair.pair_id}: reference window above test window`;
+    img.loading = "lazy";
+    img.src = pair.image;
+    card.append(caption, img);
+    list.appendChild(card);
+  }
 }
 
 // -- rendering --------------------------------------------------------------------------------
@@ -349,7 +430,8 @@ function renderCourse() {
 function renderFrame() {
   const run = state.run;
   const camera = $("camera").value || "0";
-  $("frame-image").src = `/api/runs/${encodeURIComponent(run.course_id)}/${encodeURIComponent(run.run_id)}/frames/${state.frame}.jpg?camera=${camera}`;
+  const size = $("model-size").checked ? "&size=model" : "";
+  $("frame-image").src = `/api/runs/${encodeURIComponent(run.course_id)}/${encodeURIComponent(run.run_id)}/frames/${state.frame}.jpg?camera=${camera}${size}`;
   $("scrubber").value = state.frame;
   const { sections } = current();
   const k = sectionAt(sections, state.frame);
@@ -395,6 +477,7 @@ function render() {
   });
   renderFrame();
   renderCourse();
+  loadPairs();
 }
 
 function setFrame(frame) {
@@ -456,6 +539,7 @@ function bind() {
     selectAtFrame();
   };
   $("camera").onchange = renderFrame;
+  $("model-size").onchange = renderFrame;
   $("play").onclick = play;
   $("move-end").onclick = actions.moveEnd;
   $("move-start").onclick = actions.moveStart;
