@@ -13,6 +13,7 @@ so the pairs shown are always those of the sections shown; the page then says to
 from __future__ import annotations
 
 import threading
+from collections import OrderedDict
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -31,10 +32,13 @@ from drivelog.contracts.shards import (
 if TYPE_CHECKING:
     import pandas as pd
 
+    from drivelog.io.shards import FramesManifest
+
 MANIFEST = f"{PAIRS_DIR}/manifest.json"
 KINDS = tuple(k.value for k in PairKind)
 DEFAULT_SHOWN = 4  # pairs of each kind listed for a section
 MAX_SHOWN = 50
+_GROUPS_KEPT = 16  # decoded row groups of the frame shards kept (a section's windows share them)
 
 
 @dataclass
@@ -51,6 +55,9 @@ class PairsView:
     root: Path
     _index: _Index | None = None
     _lock: threading.Lock = field(default_factory=threading.Lock)
+    _frames: tuple[float, FramesManifest, list[tuple[str, str, int, int, str, int]]] | None = None
+    _groups: OrderedDict[tuple[str, int], np.ndarray] = field(default_factory=OrderedDict)
+    _group_lock: threading.Lock = field(default_factory=threading.Lock)
 
     def built(self) -> bool:
         return (self.root / MANIFEST).is_file()
@@ -129,22 +136,88 @@ class PairsView:
         """The reference window above the test window (first camera, model size) as a PNG."""
         import cv2
 
-        from drivelog.io.shards import read_shard_frames
-
         course = str(pair["course_id"])
         strips = []
         for run, start in (
             (pair["ref_run"], pair["ref_start"]),
             (pair["test_run"], pair["test_start"]),
         ):
-            frames = read_shard_frames(self.root, course, str(run), start, start + WINDOW_FRAMES)
-            strips.append(_strip(frames))
+            strips.append(_strip(self.window(course, str(run), int(start))))
         gap = np.full((3, strips[0].shape[1], 3), 255, np.uint8)
         image = np.concatenate([strips[0], gap, strips[1]], axis=0)
         ok, data = cv2.imencode(".png", np.ascontiguousarray(image[:, :, ::-1]))
         if not ok:  # pragma: no cover - OpenCV encodes any uint8 image
             raise ValueError("cannot encode the pair image")
         return bytes(data)
+
+    def window(self, course_id: str, run_id: str, start: int) -> np.ndarray:
+        """Frames ``[start, start + 10)`` of a run from the frame shards, ``[10, C, H, W]``: the
+        row groups they lie in are decoded once and kept (a few, least recently used out)."""
+        from drivelog.errors import ContractError
+        from drivelog.io.shards import REBUILD_HINT
+
+        manifest, groups = self._frame_groups()
+        stop = start + WINDOW_FRAMES
+        shape = (manifest.channels, manifest.height, manifest.width)
+        out = np.empty((WINDOW_FRAMES, *shape), np.uint8)
+        filled = 0
+        for course, run, first, last, path, group in groups:
+            if (course, run) != (course_id, run_id) or last <= start or first >= stop:
+                continue
+            pixels = self._group(manifest, path, group, shape)
+            lo, hi = max(start, first), min(stop, last)
+            out[lo - start : hi - start] = pixels[lo - first : hi - first]
+            filled += hi - lo
+        if filled != WINDOW_FRAMES:
+            raise ContractError(
+                f"{manifest.folder}: course {course_id!r} run {run_id!r} has no frames "
+                f"{start}..{stop} in the shards; {REBUILD_HINT}"
+            )
+        return out
+
+    def _frame_groups(self) -> tuple[FramesManifest, list[tuple[str, str, int, int, str, int]]]:
+        """The frames manifest and every row group as (course, run, first, stop, shard, group)."""
+        import pyarrow.parquet as pq
+
+        from drivelog.contracts.shards import FRAMES_DIR
+        from drivelog.io.shards import read_frames_manifest
+
+        stamp = (self.root / FRAMES_DIR / "manifest.json").stat().st_mtime
+        with self._group_lock:
+            if self._frames is None or self._frames[0] != stamp:
+                manifest = read_frames_manifest(self.root)
+                groups = []
+                for entry in manifest.shards:
+                    meta = pq.ParquetFile(manifest.folder / entry.path).metadata
+                    first = entry.start_frame
+                    for group in range(meta.num_row_groups):
+                        rows = meta.row_group(group).num_rows
+                        groups.append(
+                            (entry.course_id, entry.run_id, first, first + rows, entry.path, group)
+                        )
+                        first += rows
+                self._frames = (stamp, manifest, groups)
+                self._groups.clear()
+            return self._frames[1], self._frames[2]
+
+    def _group(
+        self, manifest: FramesManifest, path: str, group: int, shape: tuple[int, int, int]
+    ) -> np.ndarray:
+        import pyarrow.parquet as pq
+
+        key = (path, group)
+        with self._group_lock:
+            if key in self._groups:
+                self._groups.move_to_end(key)
+                return self._groups[key]
+        table = pq.ParquetFile(manifest.folder / path).read_row_group(group, columns=["pixels"])
+        column = table.column("pixels").to_pylist()
+        pixels = np.frombuffer(b"".join(column), np.uint8).reshape(len(column), *shape)
+        with self._group_lock:
+            self._groups[key] = pixels
+            while len(self._groups) > _GROUPS_KEPT:
+                self._groups.popitem(last=False)
+        return pixels
 
 
 def _pair_record(row: dict[Any, Any]) -> dict[str, Any]:
