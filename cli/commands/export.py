@@ -7,8 +7,11 @@ from typing import Annotated
 
 import typer
 
+from ..options import Quiet
+
 EXPORT_HELP = (
-    "Export trained models and files for other tools: the car's ONNX graphs, a Foxglove layout."
+    "Export trained models and files for other tools: the car's ONNX graphs, a Foxglove layout, "
+    "a LeRobot dataset."
 )
 ONNX_HELP = (
     "Export a trained detector (best.pt, or an ensemble's ensemble.json) and the task networks "
@@ -131,6 +134,57 @@ def export_foxglove_layout_command(
         )
     written = write_foxglove_layout(output, cameras)
     typer.echo(f"foxglove layout: {written} (cameras: {', '.join(cameras)})")
+
+
+LEROBOT_HELP = (
+    "Write a labelled dataset (`drivelog label`) as a LeRobot dataset (codebase v3.0) that "
+    "`lerobot.datasets.lerobot_dataset.LeRobotDataset(repo_id, root=OUT)` opens: one episode a "
+    "run, one row a labelled frame with its camera pictures (observation.images.CAMERA, the "
+    "drive log's JPEGs, LeRobot's image storage), action = (steering, throttle) (steering "
+    "-1 left .. +1 right), observation.state = the previous frame's action, the section labels "
+    "(section.index, section.direction, section.role, section.in_end) and the direction as the "
+    "frame's task (go straight, turn left, turn right); meta/stats.json for normalisation. The "
+    "folder appears only when complete; the same dataset gives the same bytes.\n\n"
+    "Examples:\n\n"
+    "drivelog export lerobot dataset/ -o lerobot/drivelog-course\n\n"
+    "drivelog export lerobot dataset/ -o lerobot/all-runs --runs labelled --overwrite"
+)
+
+
+@export_app.command("lerobot", help=LEROBOT_HELP)
+def export_lerobot_command(  # noqa: PLR0917 - typer maps every flag to an argument
+    dataset: Annotated[
+        Path,
+        typer.Argument(help="A labelled dataset (the -o folder of `drivelog label`)."),
+    ],
+    output: Annotated[
+        Path, typer.Option("--output", "-o", help="The LeRobot dataset folder to write.")
+    ],
+    runs: Annotated[
+        str,
+        typer.Option(
+            help="Which runs become episodes: ok (the ones pairing uses) or labelled (the "
+            "inconsistent ones too)."
+        ),
+    ] = "ok",
+    robot_type: Annotated[str, typer.Option(help="LeRobot's robot_type field.")] = "donkeycar",
+    overwrite: Annotated[
+        bool, typer.Option("--overwrite", help="Replace OUTPUT when it exists.")
+    ] = False,
+    quiet: Quiet = False,
+) -> None:
+    from drivelog.export.lerobot import LeRobotExportConfig, export_lerobot
+
+    from ..progress import RichProgress
+
+    config = LeRobotExportConfig(runs=runs, robot_type=robot_type)
+    result = export_lerobot(
+        dataset, output, config=config, overwrite=overwrite, progress=RichProgress(quiet=quiet)
+    )
+    typer.echo(
+        f"lerobot dataset: {result.out_dir} ({result.episodes} episodes, {result.frames} "
+        f"frames, cameras: {', '.join(result.cameras)}, {result.data_files} data files)"
+    )
 
 
 def register(app: typer.Typer) -> None:
