@@ -12,11 +12,19 @@ images plus a control message. Target: >= 0.8 of the bare loop's frames/s. Each 
 ``--repeats`` times, alternating with the other; the table gives the best run of each (other work
 on the machine only ever slows a run down) and, last, the ratio of the medians.
 
+Writers: drivelog's ingest end to end with the drive log written by the mcap library's `Writer`
+(what drive logs use) and by the fork drivelog used to carry (`ChunkedWriter`, which wrote the
+same bytes with one copy of each image instead of several), alternating, in the same run; and a
+drive log read back whole by drivelog's chunk reader (`iter_chunked`) and by the stock
+`SeekingReader.iter_messages()`. Prints the stock-vs-fork ratio (fork frames/s over stock's:
+how much the fork buys; it was kept only for >= 1.3x, and it bought less).
+
 Memory: peak RSS (VmHWM) of a fresh process ingesting the recording at two lengths (x1 and x4);
 streaming means the peak must not grow with the length.
 
     .venv/bin/python bench/ingest.py            # 3,000 frames; memory at 1,000 and 4,000
     .venv/bin/python bench/ingest.py --quick    # 600 frames; memory at 300 and 1,200
+    .venv/bin/python bench/ingest.py --writers  # only the stock-vs-fork writer and reader rows
 """
 
 from __future__ import annotations
@@ -37,6 +45,8 @@ import numpy as np
 
 if TYPE_CHECKING:
     from collections.abc import Callable
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # bench._mcap_fork
 
 WIDTH, HEIGHT, FPS = 672, 376, 30.0
 PERIOD_NS = round(1e9 / FPS)
@@ -194,6 +204,105 @@ def drivelog_ingest(source: Path, out_dir: Path) -> int:
     return sum(o.frames for o in result.outputs)
 
 
+def drivelog_ingest_with(writer: Callable[..., object]) -> Callable[[Path, Path], int]:
+    """`drivelog_ingest` with drive logs written by ``writer`` (a class like `StockWriter`)."""
+
+    def run(source: Path, out_dir: Path) -> int:
+        from drivelog.io import drive_log
+
+        saved = drive_log.MCAP_WRITER
+        drive_log.MCAP_WRITER = writer
+        try:
+            return drivelog_ingest(source, out_dir)
+        finally:
+            drive_log.MCAP_WRITER = saved
+
+    return run
+
+
+def read_chunked(drive_log: Path, _out: Path) -> int:
+    """Every message of a drive log through drivelog's chunk reader (what `DriveLogReader` uses)."""
+    from mcap.reader import SeekingReader
+
+    from drivelog.io.mcap_stream import iter_chunked
+
+    count = 0
+    with drive_log.open("rb") as stream:
+        summary = SeekingReader(stream).get_summary()
+        for channel, _message in iter_chunked(stream, summary, views=True):
+            count += channel.topic == "/control"
+    return count
+
+
+def read_stock(drive_log: Path, _out: Path) -> int:
+    """Every message of a drive log through the mcap library's reader, in log-time order."""
+    from mcap.reader import SeekingReader
+
+    count = 0
+    with drive_log.open("rb") as stream:
+        for _schema, channel, _message in SeekingReader(stream).iter_messages():
+            count += channel.topic == "/control"
+    return count
+
+
+def compare_writers(root: Path, source: Path, frames: int, repeats: int) -> None:
+    """Print the stock-vs-fork table: ingest end to end, then reading a drive log back."""
+    from bench._mcap_fork import ChunkedWriter
+    from drivelog.io.mcap_stream import StockWriter
+
+    loops = (
+        ("ingest, fork writer (ChunkedWriter)", drivelog_ingest_with(ChunkedWriter)),
+        ("ingest, stock writer (mcap Writer)", drivelog_ingest_with(StockWriter)),
+    )
+    walls: dict[str, list[float]] = {name: [] for name, _ in loops}
+    cpus: dict[str, list[float]] = {name: [] for name, _ in loops}
+    outputs: dict[str, bytes] = {}
+    for _ in range(repeats):  # alternate, so load from other work hits both alike
+        for name, run in loops:
+            out = root / f"out-{len(outputs)}"
+            wall, cpu, count = timed(run, source, out)
+            assert count == frames, (name, count)
+            walls[name].append(wall)
+            cpus[name].append(cpu)
+            outputs[name] = b"".join(p.read_bytes() for p in sorted(out.rglob("*.mcap")))
+    drive_log = next(iter(sorted((root / "out-1").rglob("*.mcap"))))
+    readers = (
+        ("read a drive log, chunk reader (iter_chunked)", read_chunked),
+        ("read a drive log, stock reader (iter_messages)", read_stock),
+    )
+    for name, _ in readers:
+        walls[name], cpus[name] = [], []
+    for _ in range(repeats):
+        for name, read in readers:
+            wall, cpu, count = timed(read, drive_log, root / "unused")
+            assert count == frames, (name, count)
+            walls[name].append(wall)
+            cpus[name].append(cpu)
+    print(f"| {frames} stereo frames | best wall s | median wall s | CPU s (best) | frames/s |")
+    print("| --- | ---: | ---: | ---: | ---: |")
+    for name, times in walls.items():
+        best = min(times)
+        print(
+            f"| {name} | {best:.3f} | {statistics.median(times):.3f} | "
+            f"{min(cpus[name]):.3f} | {frames / best:,.0f} |"
+        )
+    fork, stock = (n for n, _ in loops)
+    chunked, plain = (n for n, _ in readers)
+    same = outputs[fork] == outputs[stock]
+    print(
+        f"stock-vs-fork ratio (ingest end to end, stock time / fork time): best "
+        f"{min(walls[stock]) / min(walls[fork]):.3f}x, median "
+        f"{statistics.median(walls[stock]) / statistics.median(walls[fork]):.3f}x, CPU "
+        f"{min(cpus[stock]) / min(cpus[fork]):.3f}x; drive logs byte-identical: {same}"
+    )
+    print(
+        f"stock-vs-chunk reader ratio (stock time / chunk reader time): best "
+        f"{min(walls[plain]) / min(walls[chunked]):.3f}x, median "
+        f"{statistics.median(walls[plain]) / statistics.median(walls[chunked]):.3f}x"
+    )
+    print(f"(best and median of {repeats} alternating runs each)")
+
+
 def timed(run: Callable[[Path, Path], int], source: Path, out: Path) -> tuple[float, float, int]:
     """(wall seconds, CPU seconds of this process, frames)."""
     if out.is_dir():
@@ -235,6 +344,9 @@ def main() -> None:
     )
     parser.add_argument("--quick", action="store_true", help="small recordings, fewer repeats")
     parser.add_argument("--repeats", type=int, default=0, help="timed runs per loop (median)")
+    parser.add_argument(
+        "--writers", action="store_true", help="only the stock-vs-fork writer and reader rows"
+    )
     parser.add_argument("--child", nargs=2, metavar=("SOURCE", "OUT"), help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
@@ -252,6 +364,9 @@ def main() -> None:
         mean_kb = statistics.mean(len(a) + len(b) for a, b in jpegs) / 2 / 1024
         print(f"generating {frames} stereo frames ({mean_kb:.0f} kB per JPEG) ...", flush=True)
         write_mcap(root / "drive.mcap", frames, jpegs)
+        if args.writers:
+            compare_writers(root, root / "drive.mcap", frames, repeats)
+            return
         write_rosbag2(root / "drive_bag", frames, jpegs)
         rows = []
         loops = (
@@ -310,6 +425,8 @@ def main() -> None:
         for n, mib in memory:
             print(f"| {n} frames ({n / FPS:.0f} s) | {mib:.0f} |")
         print(f"| ratio {long}/{short} frames | {memory[1][1] / memory[0][1]:.2f} |")
+        print()
+        compare_writers(root, root / "drive.mcap", frames, repeats)
 
 
 if __name__ == "__main__":

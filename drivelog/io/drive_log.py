@@ -35,12 +35,16 @@ from drivelog.contracts.drive_log import (
 )
 from drivelog.errors import ContractError, DriveLogError
 from drivelog.io.atomic import partial_path
+from drivelog.io.mcap_stream import StockWriter
 
 if TYPE_CHECKING:
-    from collections.abc import Iterator, Sequence
+    from collections.abc import Callable, Iterator, Sequence
     from types import TracebackType
 
 LIBRARY = f"drivelog/{__version__}"
+# The MCAP writer drive logs are written with (`bench/ingest.py` puts another in its place to
+# compare): the mcap library's `Writer`, with the data section's CRC.
+MCAP_WRITER: Callable[..., Any] = StockWriter
 CONTROL_CALIBRATION_KEY: Final = "steering_calibration"  # in the /control channel's metadata
 
 
@@ -170,8 +174,6 @@ class DriveLogWriter:
         from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
         from mcap_protobuf.schema import build_file_descriptor_set
 
-        from drivelog.io.mcap_stream import ChunkedWriter
-
         if not cameras:
             raise DriveLogError(f"{path}: a drive log needs at least one camera")
         self.path = Path(path)
@@ -180,8 +182,7 @@ class DriveLogWriter:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._tmp = partial_path(self.path)
         self._stream: IO[bytes] = self._tmp.open("wb")
-        # the mcap Writer's bytes (and the data section's CRC), one copy of each image
-        self._writer = ChunkedWriter(
+        self._writer = MCAP_WRITER(
             self._stream,
             chunk_size=chunk_size_bytes,
             compression=_compression(compression),

@@ -1,4 +1,5 @@
-"""`ChunkedWriter` writes the mcap Writer's bytes; `iter_chunked` reads what mcap reads."""
+"""`iter_chunked` reads what mcap reads; `StockWriter` is the mcap Writer; the fork that
+`bench/ingest.py` compares it with writes the same bytes."""
 
 from __future__ import annotations
 
@@ -13,7 +14,8 @@ from mcap.exceptions import McapError
 from mcap.reader import SeekingReader
 from mcap.writer import CompressionType, Writer
 
-from drivelog.io.mcap_stream import ChunkedWriter, iter_chunked
+from bench._mcap_fork import ChunkedWriter
+from drivelog.io.mcap_stream import StockWriter, iter_chunked
 
 COMPRESSIONS = {
     "none": CompressionType.NONE,
@@ -61,18 +63,25 @@ def _write(writer: Any, channels: int, messages: list[Any], *, parts: bool = Fal
     channels=st.integers(min_value=1, max_value=4),
     messages=_messages,
     parts=st.booleans(),
+    crc=st.booleans(),
 )
-def test_files_equal_the_mcap_writers_byte_for_byte(
-    compression: str, chunk_size: int, channels: int, messages: list[Any], parts: bool
+def test_the_bench_fork_writes_the_mcap_writers_bytes(
+    compression: str, chunk_size: int, channels: int, messages: list[Any], parts: bool, crc: bool
 ) -> None:
+    """So `bench/ingest.py` compares two writers of the same file."""
     theirs, ours = io.BytesIO(), io.BytesIO()
     _write(
-        Writer(theirs, chunk_size=chunk_size, compression=COMPRESSIONS[compression]),
+        Writer(
+            theirs,
+            chunk_size=chunk_size,
+            compression=COMPRESSIONS[compression],
+            enable_data_crcs=crc,
+        ),
         channels,
         messages,
     )
     _write(
-        ChunkedWriter(ours, chunk_size=chunk_size, compression=compression),
+        ChunkedWriter(ours, chunk_size=chunk_size, compression=compression, data_crc=crc),
         channels,
         messages,
         parts=parts,
@@ -101,7 +110,7 @@ def test_iter_chunked_reads_what_the_mcap_reader_reads(
     views: bool,
 ) -> None:
     stream = io.BytesIO()
-    _write(ChunkedWriter(stream, chunk_size=chunk_size, compression=compression), 3, messages)
+    _write(StockWriter(stream, chunk_size=chunk_size, compression=compression), 3, messages)
     stream.seek(0)
     reader = SeekingReader(stream)
     start, stop = window
@@ -124,7 +133,7 @@ def test_iter_chunked_reads_what_the_mcap_reader_reads(
 
 def test_a_corrupt_chunk_raises_an_mcap_error() -> None:
     stream = io.BytesIO()
-    _write(ChunkedWriter(stream, chunk_size=0), 1, [(0, 1, b"x" * 50, 1, 0, False)] * 3)
+    _write(StockWriter(stream, chunk_size=0), 1, [(0, 1, b"x" * 50, 1, 0, False)] * 3)
     stream.seek(0)
     summary = SeekingReader(stream).get_summary()
     assert summary is not None
@@ -144,7 +153,7 @@ def test_the_data_section_crc_is_checked_where_present() -> None:
     from drivelog.io.mcap_stream import check_data_section, check_summary
 
     stream = io.BytesIO()
-    _write(ChunkedWriter(stream, chunk_size=64), 2, [(0, 5, b"abc" * 9, 5, 1, False)] * 6)
+    _write(StockWriter(stream, chunk_size=64), 2, [(0, 5, b"abc" * 9, 5, 1, False)] * 6)
     data = bytearray(stream.getvalue())
     assert check_data_section(io.BytesIO(bytes(data)), len(data)) is None  # written as 0
     footer = len(data) - 8 - 29
@@ -165,7 +174,7 @@ def test_chunk_damage_is_skipped_when_asked_and_named_otherwise() -> None:
 
     stream = io.BytesIO()
     messages = [(0, 10 * k, b"payload-%d" % k, 10 * k, k, False) for k in range(9)]
-    _write(ChunkedWriter(stream, chunk_size=40), 1, messages)
+    _write(StockWriter(stream, chunk_size=40), 1, messages)
     summary = SeekingReader(io.BytesIO(stream.getvalue())).get_summary()
     assert summary is not None
     chunks = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
@@ -207,9 +216,9 @@ def test_the_data_section_crc_written_is_what_a_reader_computes(
     from drivelog.io.mcap_stream import check_data_section
 
     plain, with_crc = io.BytesIO(), io.BytesIO()
-    _write(ChunkedWriter(plain, chunk_size=chunk_size, compression=compression), 2, messages)
+    _write(StockWriter(plain, chunk_size=chunk_size, compression=compression), 2, messages)
     _write(
-        ChunkedWriter(with_crc, chunk_size=chunk_size, compression=compression, data_crc=True),
+        StockWriter(with_crc, chunk_size=chunk_size, compression=compression, data_crc=True),
         2,
         messages,
     )
@@ -228,7 +237,7 @@ def test_the_data_section_crc_written_is_what_a_reader_computes(
 def test_crc32_combine_equals_the_crc_of_the_concatenation() -> None:
     import zlib
 
-    from drivelog.io.mcap_stream import crc32_combine
+    from bench._mcap_fork import crc32_combine
 
     rng = np.random.default_rng(0)
     for length in (0, 1, 3, 255, 4096, 1 << 20, 4_194_331):
