@@ -483,4 +483,4 @@ class StockWriter:
 
     def finish(self) -> None:
         """Write the last chunk, the data end and the summary (the stream stays open)."""
-        self._writer.finish()
+        self._writer.finish()  # type: ignore[no-untyped-call]
