@@ -251,9 +251,12 @@ def ingest_command(  # noqa: PLR0917 - typer maps every flag to an argument
     ] = 1,
     quiet: Quiet = False,
 ) -> None:
+    from drivelog.allocator import keep_freed_memory
     from drivelog.ingest.convert import ingest_sources
 
     from ..progress import RichProgress
+
+    keep_freed_memory()  # this process's allocator: the CLI's to set (docs/performance.md)
 
     config = _config(
         mapping_file=mapping_file,

@@ -49,6 +49,10 @@ def _run(config: object, from_stage: str | None, quiet: bool) -> None:
     from ..progress import RichProgress
 
     assert isinstance(config, PipelineConfig)
+    if config.ingest is not None:  # ingest's allocator setting: the CLI's to make
+        from drivelog.allocator import keep_freed_memory
+
+        keep_freed_memory()
     result = run_pipeline(config, from_stage=from_stage, progress=RichProgress(quiet=quiet))
     _summary(result)
     if result.warnings:

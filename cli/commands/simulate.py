@@ -373,6 +373,9 @@ def simulate(  # noqa: PLR0917 - typer maps every flag to an argument
         perturb=perturb,
         variation=base.variation.scaled(variation) if variation != 1.0 else base.variation,
     )
+    import cv2
+
+    cv2.setNumThreads(1)  # one OpenCV thread draws the small frames fastest: the CLI's to set
     result = simulate_fleet(
         output, config, jobs=jobs, preview=preview, progress=RichProgress(quiet=quiet)
     )

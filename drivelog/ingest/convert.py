@@ -586,8 +586,9 @@ def ingest_sources(
 
     ``sources`` may name recordings or folders of recordings. A source that fails is listed in
     `IngestResult.failures` and the others go on; call `IngestResult.raise_on_failure` to make any
-    failure an error. ``jobs`` > 1 ingests that many sources at once in worker processes. The
-    process asks glibc to keep freed memory (`drivelog.allocator`).
+    failure an error. ``jobs`` > 1 ingests that many sources at once in worker processes, which
+    ask glibc to keep freed memory (`drivelog.allocator`); this process's allocator is left as it
+    is (`drivelog ingest` sets it, see docs/performance.md).
     """
     paths: list[Path] = []
     unusable: dict[int, SourceFailure] = {}
@@ -601,7 +602,6 @@ def ingest_sources(
             progress.log(f"error: {unusable[len(paths) - 1].message}")
         for note in notes:
             progress.log(f"note: {note}")
-    keep_freed_memory()
     if config.run and len(paths) > 1:
         raise IngestError(
             f"--run names one run, but {len(paths)} sources were given; leave --run out (each "

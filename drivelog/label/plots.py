@@ -54,10 +54,7 @@ DPI: Final = 110
 
 
 def _figure(width: float, height: float, rows: int = 1, ratios: Sequence[int] = (1,)) -> Any:
-    import matplotlib as mpl
-
-    mpl.use("Agg", force=False)
-    from matplotlib.figure import Figure
+    from matplotlib.figure import Figure  # drawn on an Agg canvas: the backend stays the caller's
 
     figure = Figure(figsize=(width, height), dpi=DPI, layout="constrained")
     axes = figure.subplots(rows, 1, gridspec_kw={"height_ratios": list(ratios)}, squeeze=False)

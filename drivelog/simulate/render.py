@@ -59,10 +59,8 @@ class Renderer:
         self, scene: Scene, camera: CameraModel, *, baseline_m: float, eyes: int = 2
     ) -> None:
         """``eyes`` 2: a stereo pair ``baseline_m`` apart; 1: one camera at the rig's midpoint
-        (the buffer is then ``H x W``)."""
-        import cv2
-
-        cv2.setNumThreads(1)
+        (the buffer is then ``H x W``). OpenCV's thread count is the caller's to set (one thread
+        draws these small frames fastest: `drivelog simulate` and the fleet's workers set it)."""
         if eyes not in {1, 2}:
             raise ValueError(f"a renderer draws 1 or 2 eyes, not {eyes}")
         self.scene = scene
