@@ -27,8 +27,14 @@ class FormatVersionError(ContractError):
         )
 
 
-class DriveLogError(DrivelogError):
-    """A drive log (canonical MCAP) is unreadable or incomplete."""
+class DriveLogFileError(DrivelogError):
+    """A drive log file (canonical MCAP) is unreadable, damaged or incomplete, or cannot be
+    written as asked. (Not `DrivelogError`, the base of every drivelog error.)"""
+
+
+DriveLogError = DriveLogFileError
+"""The old name of `DriveLogFileError`, one capital away from `DrivelogError`; kept so that code
+catching it still works. New code uses `DriveLogFileError`."""
 
 
 class IngestError(DrivelogError):

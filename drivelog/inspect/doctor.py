@@ -38,7 +38,7 @@ from drivelog.contracts.drive_log import (
     DRIVE_LOG_FORMAT_VERSION,
     image_topic,
 )
-from drivelog.errors import DriveLogError
+from drivelog.errors import DriveLogFileError
 from drivelog.inspect.info import frame_rate, gaps, nominal_period_ns, stereo_offsets_ns
 from drivelog.inspect.scan import LABELS, DriveLogScan, scan_drive_log
 
@@ -78,7 +78,7 @@ def check_drive_log(path: Path, *, deep: bool = False) -> list[Problem]:
     path = Path(path)
     try:
         scan = scan_drive_log(path)
-    except DriveLogError as err:
+    except DriveLogFileError as err:
         return [Problem(ERROR, "structure", str(err).removeprefix(f"{path}: "))]
     problems = _structure(scan) + _damage(scan)
     if not scan.has_summary or scan.damage or scan.kind == LABELS:
@@ -147,7 +147,7 @@ def _every_image(path: Path, meta: DriveLogMeta) -> list[Problem]:
                         meta.image_width,
                     ):
                         wrong_size.append((frame.index, camera))
-    except DriveLogError as err:
+    except DriveLogFileError as err:
         return [Problem(ERROR, "images", str(err).removeprefix(f"{path}: "))]
     out = []
     for found, what in ((bad, "do not decode"), (wrong_size, "are not at the metadata's size")):

@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from drivelog.errors import DriveLogError
+from drivelog.errors import DriveLogFileError
 from drivelog.ingest.sync import GAP_OF_PERIOD
 from drivelog.inspect.scan import DRIVE_LOG, LABELS, DriveLogScan, scan_drive_log
 
@@ -93,7 +93,7 @@ def nominal_period_ns(meta: DriveLogMeta | None, times_ns: np.ndarray) -> float:
 def describe_scan(scan: DriveLogScan) -> dict[str, Any]:
     meta = scan.meta
     if meta is None:
-        raise DriveLogError(
+        raise DriveLogFileError(
             f"{scan.path}: {scan.meta_error}; check it with `drivelog doctor {scan.path}`"
         )
     times = scan.control_time_ns
@@ -149,16 +149,16 @@ def describe_labels(scan: DriveLogScan) -> dict[str, Any]:
 
 def describe_drive_log(path: Path) -> dict[str, Any]:
     """What a drive log holds (see module doc), or a label file (`describe_labels`);
-    `DriveLogError` when it is unreadable or damaged (naming the first damaged part)."""
+    `DriveLogFileError` when it is unreadable or damaged (naming the first damaged part)."""
     scan = scan_drive_log(Path(path))
     if not scan.has_summary:
-        raise DriveLogError(
+        raise DriveLogFileError(
             f"{path}: the MCAP has no summary section (unfinished or truncated); recover its "
             f"readable part with `drivelog ingest {path} -o DIR`"
         )
     if scan.damage:
         more = f" (and {len(scan.damage) - 1} more damaged parts)" if len(scan.damage) > 1 else ""
-        raise DriveLogError(
+        raise DriveLogFileError(
             f"{path}: damaged: {scan.damage[0]}{more}; `drivelog doctor {path}` lists them; "
             f"copy the file again, or `drivelog ingest {path} -o DIR` keeps the rest"
         )

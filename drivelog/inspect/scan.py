@@ -4,7 +4,7 @@
 (one chunk in memory at a time) collecting, per frame, the control sample and each camera image's
 log time. The arrays are 8 bytes a message; the images themselves are never kept. `info` and
 `doctor` both work from the `DriveLogScan` it returns; a file too damaged to scan raises
-`DriveLogError` (and `doctor` reports it as a problem).
+`DriveLogFileError` (and `doctor` reports it as a problem).
 
 Integrity: the summary's CRC, the data section's CRC (where the writer put one), every chunk's
 CRC, header and record lengths, and (``check_indexes``) every chunk's message index records are
@@ -12,7 +12,7 @@ verified; a part that fails is skipped and listed in `DriveLogScan.damage` (its 
 time span it held, what failed), never passed over.
 
 What a file is: anything but an MCAP (a ROS 1 bag, an HDF5 file, an empty file, a Git LFS
-pointer, a folder) raises `DriveLogError` naming what it is and what reads it; an MCAP whose
+pointer, a folder) raises `DriveLogFileError` naming what it is and what reads it; an MCAP whose
 metadata is ``drivelog.label`` is a label file (``label --foxglove``): ``kind`` says so.
 """
 
@@ -33,7 +33,7 @@ from drivelog.contracts.drive_log import (
     DriveLogMeta,
     image_topic,
 )
-from drivelog.errors import ContractError, DriveLogError
+from drivelog.errors import ContractError, DriveLogFileError
 from drivelog.ingest.detect import not_an_mcap
 from drivelog.io.mcap_stream import (
     DamageError,
@@ -102,13 +102,13 @@ def _image_data(message_data: bytes) -> bytes:
 
 
 def scan_drive_log(path: Path, *, check_indexes: bool = True) -> DriveLogScan:
-    """Scan a drive log (see module doc); `DriveLogError` when it is not a readable MCAP."""
+    """Scan a drive log (see module doc); `DriveLogFileError` when it is not a readable MCAP."""
     from mcap.reader import SeekingReader
 
     path = Path(path)
     why = not_an_mcap(path)
     if why is not None:
-        raise DriveLogError(why)
+        raise DriveLogFileError(why)
     size = path.stat().st_size
     with path.open("rb") as stream:
         summary_damage = check_summary(stream, size)
@@ -118,11 +118,11 @@ def scan_drive_log(path: Path, *, check_indexes: bool = True) -> DriveLogScan:
             summary = reader.get_summary()
         except _read_errors() as err:
             if summary_damage is not None:
-                raise DriveLogError(
+                raise DriveLogFileError(
                     f"{path}: damaged: {summary_damage.describe()}; copy the file again, or "
                     f"recover its readable part with `drivelog ingest {path} -o DIR`"
                 ) from err
-            raise DriveLogError(
+            raise DriveLogFileError(
                 f"{path}: not a readable MCAP file, truncated or corrupt ({err}); recover its "
                 f"readable part with `drivelog ingest {path} -o DIR`"
             ) from err
@@ -150,7 +150,7 @@ def scan_drive_log(path: Path, *, check_indexes: bool = True) -> DriveLogScan:
                 elif metadata.name == LABEL_METADATA_NAME:
                     label_record = dict(metadata.metadata)
         except _read_errors() as err:
-            raise DriveLogError(f"{path}: cannot read the metadata records ({err})") from err
+            raise DriveLogFileError(f"{path}: cannot read the metadata records ({err})") from err
         meta: DriveLogMeta | None = None
         meta_error: str | None = None
         if record is None and label_record is not None:
@@ -196,7 +196,7 @@ def scan_drive_log(path: Path, *, check_indexes: bool = True) -> DriveLogScan:
                     iter_chunked(stream, summary, on_damage=skipped, check_indexes=check_indexes),
                 )
             except _read_errors() as err:
-                raise DriveLogError(f"{path}: a chunk is unreadable ({err})") from err
+                raise DriveLogFileError(f"{path}: a chunk is unreadable ({err})") from err
         if data_damage is not None and not damage:  # else it only repeats what the chunks say
             damage.append(
                 f"{data_damage.describe()}, though every chunk passes its own: the damage lies "

@@ -23,17 +23,17 @@ from typing import IO, TYPE_CHECKING, Any, Final
 
 from mcap.exceptions import McapError
 
-from drivelog.errors import DriveLogError
+from drivelog.errors import DriveLogFileError
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Collection, Iterator
 
 
-class DamageError(McapError, DriveLogError):
+class DamageError(McapError, DriveLogFileError):
     """A part of an MCAP file that fails an integrity check: bytes ``[start, end)`` of the file,
     holding messages logged ``start_ns..end_ns`` (from the chunk index; None when unknown).
 
-    An `McapError` (readers that recover catch those) and a `DriveLogError` (a caller that lets
+    An `McapError` (readers that recover catch those) and a `DriveLogFileError` (a caller that lets
     it through still gives a one-line error: the file, where, what)."""
 
     def __init__(

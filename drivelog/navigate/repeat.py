@@ -44,7 +44,7 @@ import numpy as np
 
 from drivelog import __version__
 from drivelog.contracts.drive_log import CONTROL_TOPIC, image_topic
-from drivelog.errors import DriveLogError, NavigateError
+from drivelog.errors import DriveLogFileError, NavigateError
 from drivelog.io.atomic import atomic_open, sha256_file
 from drivelog.io.memory import Memory, read_memory
 from drivelog.navigate.config import NavigatorConfig
@@ -390,7 +390,7 @@ def repeat_drive_log(
             if frame is None:
                 continue
             if frame.index >= n:
-                raise DriveLogError(f"{run}: frame {frame.index} has no control sample")
+                raise DriveLogFileError(f"{run}: frame {frame.index} has no control sample")
             tick = time.perf_counter()
             record = navigator.step(frame.encoded(), frame.time_ns)
             seconds += time.perf_counter() - tick
@@ -407,7 +407,7 @@ def repeat_drive_log(
             written += 1
             bar.advance()
         if written != n:
-            raise DriveLogError(
+            raise DriveLogFileError(
                 f"{run}: {written} complete frames for {n} control samples; check it with "
                 f"`drivelog doctor {run}`"
             )
@@ -460,9 +460,9 @@ def _start_output(
         summary = reader.get_summary()
         records = [(m.name, dict(m.metadata)) for m in reader.iter_metadata()]
     except (McapError, ValueError, OSError, EOFError) as err:
-        raise DriveLogError(f"{run}: not a readable MCAP file ({err})") from err
+        raise DriveLogFileError(f"{run}: not a readable MCAP file ({err})") from err
     if summary is None:
-        raise DriveLogError(f"{run}: the MCAP has no summary section; re-ingest it")
+        raise DriveLogFileError(f"{run}: the MCAP has no summary section; re-ingest it")
     writer = Writer(handle, chunk_size=CHUNK_SIZE_BYTES, compression=CompressionType.NONE)
     writer.start(profile="", library=LIBRARY)
     schemas = {
@@ -529,7 +529,7 @@ def _frames(
     yield None, copied
     if pending:
         first = min(pending)
-        raise DriveLogError(
+        raise DriveLogFileError(
             f"{run}: frame {first} is incomplete (a camera image or its control is missing); "
             f"check it with `drivelog doctor {run}`"
         )

@@ -28,7 +28,7 @@ from drivelog.contracts.shards import (
     augmented_course_id,
 )
 from drivelog.contracts.tables import arrow_schema
-from drivelog.errors import DriveLogError, PairsError
+from drivelog.errors import DriveLogFileError, PairsError
 from drivelog.io.atomic import atomic_path, sha256_file
 from drivelog.pairs.augment import PixelTransform, apply_transform, pixel_transform
 
@@ -293,7 +293,7 @@ def read_unit_frames(unit: FrameUnit) -> np.ndarray:
     height, width = unit.height, unit.width
     try:
         reader = DriveLogReader(path)
-    except DriveLogError as err:
+    except DriveLogFileError as err:
         raise PairsError(f"{err}; cannot preprocess its frames") from err
     with reader:
         meta = reader.meta
@@ -341,7 +341,14 @@ def read_unit_frames(unit: FrameUnit) -> np.ndarray:
                     )
                 out[row, 3 * k : 3 * k + 3] = image[:, :, ::-1].transpose(2, 0, 1)
                 seen[row, k] = True
-        except (DriveLogError, McapError, WireFormatError, OSError, ValueError, EOFError) as err:
+        except (
+            DriveLogFileError,
+            McapError,
+            WireFormatError,
+            OSError,
+            ValueError,
+            EOFError,
+        ) as err:
             raise PairsError(
                 f"{path}: unreadable while preprocessing frames {start}..{stop} ({err}); check it "
                 f"with `drivelog doctor {path}`; cannot preprocess its frames"

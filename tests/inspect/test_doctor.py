@@ -14,7 +14,7 @@ from typer.testing import CliRunner
 
 from cli.app import app
 from drivelog.contracts.drive_log import METADATA_NAME, DriveLogMeta
-from drivelog.errors import DriveLogError
+from drivelog.errors import DriveLogFileError
 from drivelog.inspect.doctor import ERROR, WARNING, check_drive_log, exit_code
 from drivelog.inspect.info import describe_drive_log
 from drivelog.io.drive_log import CameraImage, DriveLogWriter
@@ -196,11 +196,11 @@ def test_errors_make_it_unusable(
 
 
 def test_info_refuses_what_is_no_drive_log(tmp_path: Path) -> None:
-    with pytest.raises(DriveLogError, match=r"no such drive log file"):
+    with pytest.raises(DriveLogFileError, match=r"no such drive log file"):
         describe_drive_log(tmp_path / "missing.mcap")
     junk = tmp_path / "junk.mcap"
     junk.write_bytes(b"not an mcap")
-    with pytest.raises(DriveLogError, match=r"junk.mcap: not a readable MCAP file"):
+    with pytest.raises(DriveLogFileError, match=r"junk.mcap: not a readable MCAP file"):
         describe_drive_log(junk)
     result = CliRunner().invoke(app, ["info", str(junk), "--json"])
     assert result.exit_code == 1

@@ -17,7 +17,7 @@ from drivelog.contracts.drive_log import (
     DriveLogMeta,
     image_topic,
 )
-from drivelog.errors import ContractError, DriveLogError
+from drivelog.errors import ContractError, DriveLogFileError
 from drivelog.io.drive_log import CameraImage, DriveLogReader, DriveLogWriter
 from tests.factories import PWM, make_drive_log
 
@@ -117,16 +117,16 @@ def test_failed_write_leaves_nothing(tmp_path: Path) -> None:
 
 def test_reader_errors_name_the_file(tmp_path: Path) -> None:
     missing = tmp_path / "nope.mcap"
-    with pytest.raises(DriveLogError, match=r"nope\.mcap: no such drive log"):
+    with pytest.raises(DriveLogFileError, match=r"nope\.mcap: no such drive log"):
         DriveLogReader(missing)
     junk = tmp_path / "junk.mcap"
     junk.write_bytes(b"not an mcap at all")
-    with pytest.raises(DriveLogError, match=r"junk\.mcap: not a readable MCAP"):
+    with pytest.raises(DriveLogFileError, match=r"junk\.mcap: not a readable MCAP"):
         DriveLogReader(junk)
     good = make_drive_log(path=tmp_path / "good.mcap", n_frames=4, width=84, height=47)
     truncated = tmp_path / "truncated.mcap"
     truncated.write_bytes(good.read_bytes()[: good.stat().st_size // 2])
-    with pytest.raises(DriveLogError, match=r"truncated\.mcap: .*drivelog ingest"):
+    with pytest.raises(DriveLogFileError, match=r"truncated\.mcap: .*drivelog ingest"):
         DriveLogReader(truncated)
 
 
@@ -138,7 +138,7 @@ def test_file_shorter_than_the_mcap_magic_is_a_drive_log_error(
     # every command reading a drive log (label, plot, teach, eval, repeat) showed as a traceback
     short = tmp_path / "short.mcap"
     short.write_bytes(content)
-    with pytest.raises(DriveLogError, match=r"short\.mcap: not a readable MCAP"):
+    with pytest.raises(DriveLogFileError, match=r"short\.mcap: not a readable MCAP"):
         DriveLogReader(short)
 
 
