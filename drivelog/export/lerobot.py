@@ -94,14 +94,14 @@ class LeRobotExportConfig:
 
     runs: str = "ok"
     robot_type: str = "donkeycar"
-    data_files_size_in_mb: int = DATA_FILES_SIZE_IN_MB
+    data_files_size_in_mb: float = DATA_FILES_SIZE_IN_MB
 
     def __post_init__(self) -> None:
         if self.runs not in RUN_CHOICES:
             raise ExportError(f"--runs {self.runs!r}: choose one of {', '.join(RUN_CHOICES)}")
-        if self.data_files_size_in_mb < 1:
+        if not self.data_files_size_in_mb > 0:
             raise ExportError(
-                f"data_files_size_in_mb {self.data_files_size_in_mb}: give at least 1"
+                f"data_files_size_in_mb {self.data_files_size_in_mb}: give a size above 0"
             )
 
 
