@@ -101,3 +101,64 @@ def test_move_a_section_end_in_the_browser_save_and_label_applies_it(
     assert int(mine.stop_frame.iloc[1]) == new_stop
     assert int(mine.start_frame.iloc[2]) == new_stop
     assert int(mine.end_start_frame.iloc[1]) == max(int(mine.start_frame.iloc[1]), new_stop - 15)
+
+
+def test_the_pairs_of_a_section_are_shown_with_their_windows(
+    paired_served: str, tmp_path: Path
+) -> None:
+    assert CHROMIUM is not None
+    with Browser(CHROMIUM, tmp_path / "profile") as browser:
+        browser.goto(f"{paired_served}#{COURSE}/r1")
+        browser.wait_for("document.querySelectorAll('#sections-table tbody tr').length > 2", "r1")
+        browser.click("#sections-table tbody tr:nth-child(3)")  # section 2: every kind of pair
+        browser.wait_for(
+            "state.pairs && state.pairs.section === 2"
+            " && document.querySelectorAll('#pairs-list img').length > 0"
+            " && [...document.querySelectorAll('#pairs-list img')]"
+            ".every(i => i.complete && i.naturalWidth > 0)",
+            "section 2's pairs with their images",
+        )
+        captions = browser.evaluate(
+            "[...document.querySelectorAll('#pairs-list .caption')].map(c => c.textContent)"
+        )
+        for kind in ("positive", "negative", "near-negative"):
+            assert any(c.startswith(kind) for c in captions), captions
+        widths = browser.evaluate(
+            "[...document.querySelectorAll('#pairs-list img')].map(i => i.naturalWidth)"
+        )
+        assert set(widths) == {10 * 84 + 9}  # ten model-size frames, 1-pixel gaps
+        summary = browser.evaluate("document.getElementById('pairs-summary').textContent")
+        assert "involve run r1" in summary
+        assert f"{COURSE}+mirror" in summary
+        browser.screenshot(_shots(tmp_path) / "review-pairs.png")
+        other = next(c for c in captions if "test r1 " not in c)  # a test window elsewhere
+        test_run = other.split(" test ")[1].split()[0]
+        index = captions.index(other) + 1
+        browser.click(f"#pairs-list .pair:nth-child({index}) .caption")
+        browser.wait_for(f"state.run.run_id === {json.dumps(test_run)}", "its test run opened")
+        assert browser.console_errors == []
+
+
+def test_an_unknown_run_and_a_malformed_overrides_file_are_said_in_the_page(
+    served: str, workspace: Path, tmp_path: Path
+) -> None:
+    assert CHROMIUM is not None
+    with Browser(CHROMIUM, tmp_path / "profile") as browser:
+        browser.goto(f"{served}#{COURSE}/r9")
+        error = browser.wait_for(
+            "document.getElementById('status').className === 'error'"
+            " && document.getElementById('status').textContent",
+            "an error line for the unknown run",
+        )
+        assert 'no run "r9"' in error
+        path = workspace / "ds" / OVERRIDES_PATH
+        path.write_text('{"format": "drivelog-overrides", "runs": 3}')
+        browser.goto(f"{served}#{COURSE}/r0")
+        browser.call("Page.reload")
+        error = browser.wait_for(
+            "document.getElementById('status').className === 'error'"
+            " && document.getElementById('status').textContent",
+            "an error line for the malformed file",
+        )
+        assert str(path.resolve()) in error
+        assert path.read_text() == '{"format": "drivelog-overrides", "runs": 3}'

@@ -336,7 +336,6 @@ function renderPairs() {
   const augmented = Object.entries(p.augmented).map(([c, n]) => `${n} in ${c}`).join(", ");
   summary.textContent = `${p.total} pairs: ${counts}; ${p.involving_run} involve run ${state.run.run_id}` +
     (augmented ? `; augmented courses: ${augmented}` : "") + `. Shown: ${p.pairs.length}, this run's first.`;
-  if (current().sectionsChanged) summary.textContent += " (pairs are of the labelled sections, not the unsaved edits)";
   for (const pair of p.pairs) {
     const card = document.createElement("div");
     card.className = `pair ${pair.kind}`;
@@ -477,6 +476,9 @@ function render() {
   });
   renderFrame();
   renderCourse();
+  $("pairs-note").textContent = d.sectionsChanged
+    ? "These are the pairs of the labelled sections; they follow your edits after save, drivelog label and drivelog pairs build."
+    : "";
   loadPairs();
 }
 
@@ -675,7 +677,10 @@ async function main() {
   const [course, run] = decodeURIComponent(location.hash.slice(1)).split("/");
   const first = state.dataset.courses[0];
   if (course && run && findRun(course, run)) await openRun(course, run);
-  else if (first && first.runs.length) await openRun(first.course_id, first.runs[0].run_id);
+  else if (first && first.runs.length) {
+    await openRun(first.course_id, first.runs[0].run_id);
+    if (course) setStatus(`no run ${JSON.stringify(run || "")} of course ${JSON.stringify(course)} in this dataset; showing ${first.course_id}/${first.runs[0].run_id}`, "error");
+  }
   await loadEval();
 }
 
