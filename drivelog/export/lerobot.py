@@ -75,10 +75,11 @@ TASKS: Final = {
     Direction.RIGHT: "turn right",
 }
 IMAGE_STORAGE_REASON: Final = (
-    "images, not videos: LeRobot's mp4s (AV1 or H.264 through PyAV) would re-encode the drive "
-    "logs' JPEGs lossily, an encoder's bytes are not reproducible across builds and threads, "
-    "and LeRobot decodes them with torchcodec, which has no build for this torch (2.13); the "
-    "image dtype keeps the recorded JPEGs byte for byte and LeRobotDataset reads it with PIL"
+    "images, not videos: LeRobot's mp4s (AV1 or H.264) would re-encode the drive logs' JPEGs "
+    "lossily, and an encoder's bytes vary with its build and threads; nor could LeRobotDataset "
+    "(lerobot 0.4.4) decode them beside torch 2.13: it pins torchcodec below the builds for "
+    "that torch, and torchvision 0.28 has no io.VideoReader for its pyav path. The image dtype "
+    "keeps the recorded JPEGs byte for byte; LeRobotDataset decodes them with PIL"
 )
 RUN_CHOICES: Final = ("ok", "labelled")
 
@@ -191,6 +192,29 @@ def _stats(values: np.ndarray) -> dict[str, Any]:
     for q, value in zip(QUANTILES, np.quantile(data, QUANTILES, axis=0), strict=True):
         stats[f"q{round(q * 100):02d}"] = value
     return {k: np.asarray(v).tolist() for k, v in stats.items()}
+
+
+def _aggregate(stats_list: list[dict[str, Any]]) -> dict[str, Any]:
+    """LeRobot's ``aggregate_feature_stats``: episodes' statistics into the dataset's (mean
+    weighted by count, pooled variance, min of mins, max of maxes, count-weighted quantiles);
+    the pictures' statistics, whose samples are not all kept."""
+    counts = np.array([s["count"][0] for s in stats_list], np.float64)
+    total = counts.sum()
+    arrays = {k: np.array([s[k] for s in stats_list], np.float64) for k in stats_list[0]}
+    weights = counts.reshape(-1, *([1] * (arrays["mean"].ndim - 1)))
+    mean = (arrays["mean"] * weights).sum(axis=0) / total
+    variance = ((arrays["std"] ** 2 + (arrays["mean"] - mean) ** 2) * weights).sum(axis=0) / total
+    out: dict[str, Any] = {
+        "min": arrays["min"].min(axis=0),
+        "max": arrays["max"].max(axis=0),
+        "mean": mean,
+        "std": np.sqrt(variance),
+        "count": np.array([int(total)]),
+    }
+    for q in QUANTILES:
+        key = f"q{round(q * 100):02d}"
+        out[key] = (arrays[key] * weights).sum(axis=0) / total
+    return {k: np.asarray(v).tolist() for k, v in out.items()}
 
 
 def _sample_indices(n: int) -> list[int]:
@@ -423,7 +447,7 @@ def export_lerobot(
     task_index = {name: k for k, name in enumerate(n for d, n in TASKS.items() if d in labels)}
     meta_episodes = _Episodes()
     all_numeric: dict[str, list[np.ndarray]] = {k: [] for k in numeric_keys}
-    all_pixels: dict[str, list[np.ndarray]] = {k: [] for k in image_keys}
+    episode_image_stats: dict[str, list[dict[str, Any]]] = {k: [] for k in image_keys}
     limit = config.data_files_size_in_mb * 1024 * 1024
     file_index = chunk_index = 0
     data_files = 0
@@ -485,7 +509,7 @@ def export_lerobot(
                         ]
                     )
                     stats[key] = _image_stats(sample, n)
-                    all_pixels[key].append(sample)
+                    episode_image_stats[key].append(stats[key])
                 for key in numeric_keys:
                     stats[key] = _stats(columns[key].reshape(n, -1))
                     all_numeric[key].append(columns[key].reshape(n, -1))
@@ -518,7 +542,7 @@ def export_lerobot(
         _write_tasks(tmp / TASKS_PATH, task_index)
         stats_all: dict[str, Any] = {}
         for key in image_keys:
-            stats_all[key] = _image_stats(np.concatenate(all_pixels[key]), total)
+            stats_all[key] = _aggregate(episode_image_stats[key])
         for key in numeric_keys:
             stats_all[key] = _stats(np.concatenate(all_numeric[key]))
         _write_json(tmp / STATS_PATH, stats_all)

@@ -181,6 +181,12 @@ def test_episodes_tasks_and_stats(exported: Path) -> None:
     image = np.array(stats["observation.images.left"]["mean"])
     assert image.shape == (3, 1, 1)  # per channel, 0..1, as LeRobot's compute_episode_stats
     assert 0 < image.min() <= image.max() < 1
+    assert stats["observation.images.left"]["count"] == [354]
+    table = pq.read_table(exported / "meta/episodes/chunk-000/file-000.parquet")
+    means = np.array(table.column("stats/observation.images.left/mean").to_pylist())
+    assert means.shape == (3, 3, 1, 1)
+    weighted = (means * np.array([110, 118, 126])[:, None, None, None]).sum(0) / 354
+    np.testing.assert_allclose(image, weighted, rtol=1e-12)  # LeRobot's aggregate_stats
     action = np.stack(data.action.to_numpy())
     np.testing.assert_allclose(
         stats["action"]["mean"], action.astype(np.float64).mean(0), atol=1e-9
