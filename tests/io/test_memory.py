@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from drivelog.contracts.dataset import Direction
-from drivelog.contracts.memory import MEMORY_KEYS
+from drivelog.contracts.memory import MEMORY_KEYS, MEMORY_KEYS_V1
 from drivelog.errors import ContractError, FormatVersionError
 from drivelog.io.memory import Memory, read_memory, write_memory
 
@@ -41,7 +41,7 @@ def test_round_trip(tmp_path: Path) -> None:
     assert back.window == 10
     # a plain numpy user reads it without pickles, members in the contract's order
     with np.load(path, allow_pickle=False) as archive:
-        assert tuple(archive.files) == MEMORY_KEYS
+        assert tuple(archive.files) == MEMORY_KEYS_V1
         assert archive["directions"].dtype == np.dtype("<U8")
         assert archive["section_ranges"].dtype == np.int64
         assert json.loads(str(archive["meta"][()]))["width"] == 7
@@ -110,3 +110,47 @@ def test_errors_name_the_file_and_the_fix(tmp_path: Path) -> None:
             section_ranges=np.zeros((2, 2), np.int64),
             meta={},
         )
+
+
+def tracked(seed: int = 0) -> Memory:
+    """Version 2: with the progress features of teach frames 0..85 and a gate."""
+    plain = memory(seed)
+    track = np.random.default_rng(seed).normal(size=(86, 4)).astype(np.float32)
+    meta = {**plain.meta, "track": {"start": 0, "features": "f"}, "gate": {"open_frames": 40}}
+    return Memory(plain.frames, plain.directions, plain.section_ranges, meta, track=track)
+
+
+def test_version_2_round_trips_with_its_track(tmp_path: Path) -> None:
+    path = tmp_path / "m.npz"
+    original = tracked()
+    write_memory(path, original)
+    back = read_memory(path)
+    assert back.meta["format_version"] == 2
+    assert back.track is not None
+    assert original.track is not None
+    np.testing.assert_array_equal(back.track, original.track)
+    np.testing.assert_array_equal(back.section_track(1), original.track[30:55])
+    assert back.gate == {"open_frames": 40}
+    with np.load(path, allow_pickle=False) as archive:
+        assert tuple(archive.files) == MEMORY_KEYS
+    # version 1 (no track) is still read, without a gate
+    write_memory(path, memory())
+    old = read_memory(path)
+    assert old.meta["format_version"] == 1
+    assert old.track is None
+    assert old.gate is None
+    with pytest.raises(ContractError, match="holds no track"):
+        old.section_track(0)
+
+
+def test_a_version_2_memory_needs_a_track_that_covers_its_sections(tmp_path: Path) -> None:
+    path = tmp_path / "m.npz"
+    write_memory(path, tracked())
+    arrays = dict(np.load(path))
+    del arrays["track"]
+    np.savez(path, **arrays)
+    with pytest.raises(ContractError, match="version 2 memory without its track"):
+        read_memory(path)
+    plain = memory()
+    with pytest.raises(ContractError, match=r"does not cover the sections' frames 0..85"):
+        Memory(plain.frames, plain.directions, plain.section_ranges, {}, track=np.zeros((50, 4)))
