@@ -36,8 +36,18 @@ SECTIONS_HELP = (
 TEACH_HELP = (
     "Teach a path from one drive: write the memory queue a detector repeats it with.\n\n"
     "For each section of the drive, in order, its direction and its LAST 10 frames at model "
-    "size go into MEMORY.npz (a numpy archive; see drivelog.contracts.memory). Nothing is "
-    "trained. The same drive and options give a byte-identical file.\n\n"
+    "size go into MEMORY.npz (a numpy archive; see drivelog.contracts.memory), with a small "
+    "progress feature of every frame. Nothing is trained. The same drive and options give a "
+    "byte-identical file.\n\n"
+    "Progress gate (default on; --no-gate for the paper's rule): eval, repeat and the runtime "
+    "let a frame count towards a trigger only when the live drive, aligned with the taught "
+    "section, is within --gate-open-frames of its end, so a look-alike stretch far from the end "
+    "cannot switch.\n\n"
+    "With --model CKPT, teach also says per section whether its end is distinctive: the "
+    "highest p of the end's memory entry against every other window of the teach drive, and "
+    "whether 5 such windows in a row would trigger (anywhere: 'elsewhere'; where the gate is "
+    "open: 'in gate'). A section marked NO may switch early; re-teach it with a more "
+    "distinctive end.\n\n"
     + SECTIONS_HELP.format(
         default="by the paper's rule (SPEC §2)", record="the memory's meta (key sections)"
     )
@@ -45,6 +55,8 @@ TEACH_HELP = (
     "Examples:\n\n"
     "drivelog teach drives/new-path.mcap -o new-path.npz\n\n"
     "drivelog teach drives/new-path.mcap -o new-path.npz --dataset dataset\n\n"
+    "drivelog teach drives/new-path.mcap -o new-path.npz --dataset dataset --model "
+    "mcn/best.pt\n\n"
     "drivelog teach drives/keyboard-lap.mcap -o lap.npz --smooth-frames 10 --merge-gap-frames "
     "10 --min-section-frames 25"
 )
@@ -124,14 +136,42 @@ def teach(  # noqa: PLR0917 - typer maps every flag to an argument
         int | None,
         typer.Option(help="Model-size frame width (default: the dataset's, else 84).", min=1),
     ] = None,
+    model: Annotated[
+        Path | None,
+        typer.Option(
+            "--model",
+            "-m",
+            metavar="CKPT",
+            help="A detector (best.pt, ensemble.json or seqslam.json): report per section "
+            "whether its end is distinctive in the teach drive.",
+            show_default=False,
+        ),
+    ] = None,
+    gate: Annotated[
+        bool,
+        typer.Option(
+            "--gate/--no-gate",
+            help="Store the progress gate: a trigger counts only near the taught end.",
+        ),
+    ] = True,
+    gate_open_frames: Annotated[
+        int,
+        typer.Option(help="The gate opens within N taught frames of a section's end.", min=0),
+    ] = 40,
     label: LabelConfig | None = None,
     quiet: Quiet = False,
 ) -> None:
+    from drivelog.train.progress import GateConfig
     from drivelog.train.sections import section_source
     from drivelog.train.teach import dataset_channels, dataset_frame_size, teach_memory
 
     from ..progress import RichProgress
 
+    scorer = None
+    if model is not None:
+        from drivelog.train.eval_table import load_detector
+
+        scorer = load_detector(model)
     source = section_source(dataset, label)
     size = (47, 84)
     channels = None
@@ -146,6 +186,8 @@ def teach(  # noqa: PLR0917 - typer maps every flag to an argument
         width=width or size[1],
         channels=channels,
         channels_of=f"the dataset {dataset} (the frames its models train on)",
+        gate=GateConfig(open_frames=gate_open_frames) if gate else None,
+        scorer=scorer,
         progress=RichProgress(quiet=quiet),
     )
     _print_memory(memory, output)
@@ -158,15 +200,51 @@ def _print_memory(memory: Memory, output: Path) -> None:
 
     c, h, w = memory.frame_shape
     table = Table(title=f"{output}: {len(memory)} entries, {memory.window} frames of {c}x{h}x{w}")
-    for column in ("entry", "direction", "section frames", "memory frames"):
+    report = memory.meta.get("distinctiveness") or {}
+    rows = report.get("sections") or [None] * len(memory)
+    columns = ["entry", "direction", "section frames", "memory frames"]
+    if report:
+        columns += ["max p elsewhere (frame)", "fires elsewhere", "fires in gate", "distinct"]
+    for column in columns:
         table.add_column(column, justify="right" if column != "direction" else "left")
-    for k, (direction, (start, stop)) in enumerate(
-        zip(memory.directions, memory.section_ranges.tolist(), strict=True)
+    for k, (direction, (start, stop), row) in enumerate(
+        zip(memory.directions, memory.section_ranges.tolist(), rows, strict=True)
     ):
-        table.add_row(
-            str(k), str(direction), f"{start}..{stop - 1}", f"{stop - memory.window}..{stop - 1}"
-        )
+        cells = [
+            str(k),
+            str(direction),
+            f"{start}..{stop - 1}",
+            f"{stop - memory.window}..{stop - 1}",
+        ]
+        if row is not None:
+            best = row["max_other"]
+            cells += [
+                "-" if best is None else f"{best:.2f} ({row['max_other_frame']})",
+                "yes" if row["fires_elsewhere"] else "no",
+                "yes" if row["fires_in_gate"] else "no",
+                "yes" if row["distinct"] else "[red]NO[/red]",
+            ]
+        table.add_row(*cells)
     stdout.print(table)
+    gate = memory.gate
+    stdout.print(
+        "progress gate: "
+        + (
+            "off (the paper's rule)"
+            if gate is None
+            else f"opens {gate['open_frames']} taught frames before each section's end"
+        ),
+        markup=False,
+        highlight=False,
+    )
+    if report:
+        weak = [str(k) for k, row in enumerate(rows) if row is not None and not row["distinct"]]
+        stdout.print(
+            f"distinctiveness by {report.get('detector', '?')}: "
+            + (f"sections {', '.join(weak)} may switch early" if weak else "every end distinct"),
+            markup=False,
+            highlight=False,
+        )
     sections = memory.meta.get("sections") or {}
     stdout.print(
         f"sections: {sections.get('source', '?')}", markup=False, highlight=False, soft_wrap=True
@@ -272,6 +350,16 @@ def evaluate(  # noqa: PLR0917 - typer maps every flag to an argument
             rich_help_panel=_METRIC,
         ),
     ] = METRIC_DEFAULTS["trigger_frames"],
+    gate: Annotated[
+        str,
+        typer.Option(
+            "--gate",
+            metavar="MODE",
+            help="The progress gate: memory (the memory's; a memory taught here from a drive "
+            "log has the default gate), off (the paper's rule), both (also rows '<detector> "
+            "(no gate)').",
+        ),
+    ] = "memory",
     label: LabelConfig | None = None,
     quiet: Quiet = False,
 ) -> None:
@@ -306,7 +394,7 @@ def evaluate(  # noqa: PLR0917 - typer maps every flag to an argument
         dataset=dataset,
         out_dir=output,
         plots=plots,
-        config=EvalConfig(metric=metric),
+        config=EvalConfig(metric=metric, gate=gate),  # type: ignore[arg-type]
         label=label,
     )
     table = run_evaluation(request, progress=RichProgress(quiet=quiet or as_json))

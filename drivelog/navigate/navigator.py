@@ -17,7 +17,11 @@ It starts at queue entry 0 (the first section, "straight" by SPEC §2) and, on e
 3. streams it into the MCN (`drivelog.train.stream.StreamingDetector`: the frame is embedded
    once, the current entry's 10 reference embeddings once per entry, the last 10 live embeddings
    are kept), which gives p, the probability that the last 10 frames end the current section;
-4. counts the trigger (`drivelog.train.trigger.TriggerCounter`, the rule the closed-loop replay of
+4. with a memory taught with the progress gate (format version 2, `drivelog.train.progress`),
+   aligns the frame with the current entry's taught section (`ProgressTracker`, from the frame
+   after the previous switch on); where the live drive is not yet within ``open_frames`` of the
+   taught end, p counts as 0;
+5. counts the trigger (`drivelog.train.trigger.TriggerCounter`, the rule the closed-loop replay of
    `drivelog eval` uses: 5 consecutive frames with p > 0.5). A trigger loads the next entry: the
    next frame is compared with it and steered by its task. The live window is kept across the
    switch (the last 10 frames are still the last 10 frames); the count restarts.
@@ -28,6 +32,7 @@ state ``done``, steering 0 and ``stop``. The first 9 frames have no window yet (
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import StrEnum
@@ -45,6 +50,7 @@ from drivelog.navigate.config import (
     task_index,
 )
 from drivelog.train.channels import channel_mismatch
+from drivelog.train.progress import GateConfig, ProgressTracker, progress_features
 from drivelog.train.trigger import TriggerCounter
 
 if TYPE_CHECKING:
@@ -67,10 +73,11 @@ class NavigatorRecord:
     state: NavigatorState
     task: str | None  # the task that steered this frame (None when done)
     entry: int | None  # the queue entry this frame was compared with (None when done)
-    probability: float | None  # MCN p against that entry (None: < 10 frames seen, or done)
+    probability: float | None  # MCN p against that entry, 0 where the progress gate is closed
     steering: float  # normalised command, -1 full left .. +1 full right (0 when done)
     switched: bool  # this frame completed a trigger: from the next frame on, `next_task`
     next_task: str | None  # the task from the next frame on (None: done)
+    gate_open: bool | None = None  # the progress gate after this frame (None: no gate, or done)
 
     @property
     def steering_norm(self) -> float:
@@ -94,6 +101,7 @@ class NavigatorRecord:
             "stop": self.stop,
             "switched": self.switched,
             "next_task": self.next_task,
+            "gate_open": self.gate_open,
         }
 
 
@@ -111,6 +119,8 @@ class MemoryDriver:
     _tasks: list[int]
     _buffer: np.ndarray
     _counter: TriggerCounter
+    _gate: GateConfig | None
+    _tracker: ProgressTracker | None
     _entry: int
     _frames: int
     _last_time_ns: int | None
@@ -125,6 +135,9 @@ class MemoryDriver:
                 f"it with `drivelog teach RUN.mcap -o MEMORY.npz`"
             )
         self.frame_shape = memory.frame_shape
+        gate = memory.gate
+        self._gate = None if gate is None else GateConfig.from_dict(gate)
+        self._tracker = None
 
     def _start(self, tasks: list[int]) -> None:
         """Ready to drive: ``tasks`` = each entry's task index; entry 0, no frames seen."""
@@ -133,6 +146,11 @@ class MemoryDriver:
         self._counter = TriggerCounter(self.config.trigger_frames, self.config.threshold)
         self.reset()
 
+    def _track(self, entry: int) -> None:
+        """Start aligning the live drive with entry ``entry``'s taught section (if gated)."""
+        if self._gate is not None and entry < len(self.memory):
+            self._tracker = ProgressTracker(self.memory.section_track(entry), self._gate)
+
     # --- state ---------------------------------------------------------------------------------
     def reset(self) -> None:
         """Start the path again: entry 0, no frames seen."""
@@ -140,6 +158,7 @@ class MemoryDriver:
         self._frames = 0
         self._last_time_ns = None
         self._counter.reset()
+        self._track(0)
         self._restart()
 
     @property
@@ -181,12 +200,18 @@ class MemoryDriver:
             )
         entry, task = self._entry, self.memory.sequence[self._entry]
         steering, probability = self._drive(pixels, self._tasks[entry])
+        gate_open: bool | None = None
+        if self._tracker is not None:
+            gate_open = self._tracker.update(progress_features(pixels[None])[0])
+            if not gate_open and probability is not None and not math.isnan(probability):
+                probability = 0.0
         switched = self._counter.update(probability)
         next_task: str | None = task
         if switched:
             self._entry += 1
             self._counter.reset()
             next_task = self.task
+            self._track(self._entry)
             if not self.done:
                 self._set_reference(self._entry)
         return NavigatorRecord(
@@ -199,6 +224,7 @@ class MemoryDriver:
             steering,
             switched,
             next_task,
+            gate_open,
         )
 
     def _pixels(self, frame: FrameInput, index: int) -> np.ndarray:

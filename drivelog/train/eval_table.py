@@ -375,6 +375,7 @@ def evaluate_detectors(
     detectors = [renamed(d, n) for d, n in zip(detectors, names, strict=True)]
     pairs = named_pairs(pairs)
     rows, results = [], []
+    shown: list[str] = []  # detector names in row order (with gate "both", also ungated ones)
     sources: dict[str, dict[str, str]] = {}
     with progress.task("one-shot tests", total=len(pairs) * len(detectors)) as task:
         for pair in pairs:
@@ -409,26 +410,32 @@ def evaluate_detectors(
                 if size not in repeats:
                     repeats[size] = load_repeat_run(pair.repeat, **frames)
                 result = evaluate_loaded(detector, memories[size], repeats[size], config=config)
-                row = result_row(pair, result)
-                rows.append(row)
-                results.append(result)
-                sources[pair.label] = dict(result.sections_source)
-                progress.log(
-                    f"{row.detector} on {row.pair}: score {row.score:.3f}, "
-                    f"{row.sections_passed}/{row.sections} sections passed, "
-                    f"{row.switches_on_time}/{row.sections} switches on time "
-                    f"({result.seconds:.1f} s)"
-                )
-                if out_dir is not None:
-                    stem = Path(out_dir) / "runs" / _file_name(row.detector) / _file_name(row.pair)
-                    write_json_atomic(stem.with_suffix(".json"), result.to_dict())
-                    if plots:
-                        plot_one_shot(result, stem.with_suffix(".png"))
+                both = [result] if result.ungated is None else [result, result.ungated]
+                for one in both:
+                    row = result_row(pair, one)
+                    rows.append(row)
+                    results.append(one)
+                    sources[pair.label] = dict(one.sections_source)
+                    if row.detector not in shown:
+                        shown.append(row.detector)
+                    progress.log(
+                        f"{row.detector} on {row.pair}: score {row.score:.3f}, "
+                        f"{row.sections_passed}/{row.sections} sections passed, "
+                        f"{row.switches_on_time}/{row.sections} switches on time "
+                        f"({one.seconds:.1f} s)"
+                    )
+                    if out_dir is not None:
+                        stem = (
+                            Path(out_dir) / "runs" / _file_name(row.detector) / _file_name(row.pair)
+                        )
+                        write_json_atomic(stem.with_suffix(".json"), one.to_dict())
+                        if plots:
+                            plot_one_shot(one, stem.with_suffix(".png"))
                 task.advance()
     table = EvalTable(
         rows=tuple(rows),
         results=tuple(results),
-        detectors=tuple(names),
+        detectors=tuple(shown),
         pairs=tuple(pairs),
         meta={
             **(meta or {}),

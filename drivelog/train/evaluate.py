@@ -11,6 +11,13 @@ Closed loop (what the vehicle would do): start at queue entry 0; score the live 
 CURRENT entry only; a trigger (5 consecutive frames with p > 0.5, SPEC §7) loads the next entry;
 stop when the queue is empty. Each task switch is compared with the true end of its section.
 
+The progress gate (`drivelog.train.progress`, issue 18): a memory taught with one (format version
+2, the default) lets a frame count only where the live drive is aligned within ``open_frames`` of
+its section's taught end; p is 0 elsewhere. The open loop aligns each section of B from its true
+start, the replay from the frame after the previous switch (entry 0 from frame 0), as the
+navigators do. ``EvalConfig.gate``: "memory" (the memory's gate), "off", or "both" (also the
+ungated result, `EvalResult.ungated`, shown as "<detector> (no gate)").
+
 Runs are evaluated by any `WindowScorer`; `drivelog.train.eval_table` runs many detectors on many
 (teach, repeat) pairs, reading each drive log once per frame size.
 """
@@ -23,7 +30,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from enum import StrEnum
 from pathlib import Path
-from typing import Any
+from typing import Any, Final, Literal, get_args
 
 import numpy as np
 
@@ -40,12 +47,23 @@ from drivelog.train.channels import (
     teach_repeat_mismatch,
 )
 from drivelog.train.metric import MetricConfig, OneShotReport, score_one_shot
+from drivelog.train.progress import (
+    GateConfig,
+    ProgressTracker,
+    distances,
+    gate_for,
+    gate_probabilities,
+    progress_features,
+)
 from drivelog.train.scorer import WindowScorer
 from drivelog.train.sections import SectionsLike, SectionSource, as_source
 from drivelog.train.teach import build_memory, check_drive_channels
 from drivelog.train.trigger import first_trigger  # the one trigger rule (SPEC §7)
 
 ScoreFn = Callable[[np.ndarray, np.ndarray], np.ndarray]
+GateMode = Literal["memory", "off", "both"]
+GATE_MODES: Final = get_args(GateMode)
+UNGATED_SUFFIX: Final = " (no gate)"  # the name of a detector's ungated rows with gate "both"
 
 
 @dataclass(frozen=True, slots=True)
@@ -55,18 +73,22 @@ class EvalConfig:
     metric: MetricConfig = field(default_factory=MetricConfig)
     embed_batch: int = 256  # frames per `WindowScorer.embed` call
     score_batch: int = 512  # windows per `WindowScorer.score` call
+    gate: GateMode = "memory"  # the memory's progress gate, "off", or "both" (also ungated)
 
     def __post_init__(self) -> None:
         if self.embed_batch < 1 or self.score_batch < 1:
             raise EvalError(
                 f"batch sizes must be >= 1, got embed {self.embed_batch}, score {self.score_batch}"
             )
+        if self.gate not in GATE_MODES:
+            raise EvalError(f"gate must be one of {', '.join(GATE_MODES)}, got {self.gate!r}")
 
     def to_dict(self) -> dict[str, Any]:
         return {
             "metric": self.metric.to_dict(),
             "embed_batch": self.embed_batch,
             "score_batch": self.score_batch,
+            "gate": self.gate,
         }
 
 
@@ -323,6 +345,8 @@ class EvalResult:
     closed_loop: ClosedLoop
     seconds: float  # wall time of embedding + scoring + replay (printed; not in `to_dict`)
     sections_source: dict[str, str] = field(default_factory=dict)  # teach / repeat: from where
+    gate: dict[str, Any] | None = None  # the progress gate's config (None: no gate)
+    ungated: EvalResult | None = None  # with gate "both": the same detector without the gate
 
     @property
     def score(self) -> float:
@@ -335,6 +359,7 @@ class EvalResult:
             "repeat": self.repeat,
             "sequence": list(self.sequence),
             "sections_source": dict(self.sections_source),
+            "gate": self.gate,
             "score": self.score,
             "passed": self.report.passed,
             "report": self.report.to_dict(),
@@ -427,6 +452,7 @@ def evaluate_loaded(
         )
     started = time.perf_counter()
     s, t = memory.frames.shape[:2]
+    gate = memory_gate(memory) if config.gate != "off" else None
     with progress.task(f"{scorer.name}: {repeat.path.name}", total=n_frames) as task:
         references = embed_frames(
             scorer, memory.frames.reshape(s * t, *memory.frame_shape), batch=config.embed_batch
@@ -437,12 +463,12 @@ def evaluate_loaded(
         )
         task.advance(n_frames / 2)
         section_index = section_of_frames(repeat.sections, n_frames)
-        predictions = predict_open_loop(
+        raw = predict_open_loop(
             scorer.score, references, windows, section_index, batch=config.score_batch
         )
 
         def score_entry(entry: int, frames: np.ndarray) -> np.ndarray:
-            p: np.ndarray = predictions[frames].copy()
+            p: np.ndarray = raw[frames].copy()
             other = section_index[frames] != entry  # the open loop scored these elsewhere
             if other.any():
                 test = np.ascontiguousarray(windows[frames[other] - window + 1])
@@ -450,33 +476,108 @@ def evaluate_loaded(
                 p[other] = np.asarray(scorer.score(ref, test), dtype=np.float64).reshape(-1)
             return p
 
-        metric = config.metric
-        switch_frames = replay_queue(
-            score_entry,
-            n_frames=n_frames,
-            n_entries=len(memory),
-            first_frame=window - 1,
-            trigger_frames=metric.trigger_frames,
-            threshold=metric.threshold,
-            batch=config.score_batch,
-        )
+        def closed_loop(gated: GateConfig | None) -> ClosedLoop:
+            entry_p: Callable[[int, np.ndarray], np.ndarray] = score_entry
+            if gated is not None:
+                entry_p = ClosedLoopGate(memory, live, gated).wrap(score_entry)
+            switch_frames = replay_queue(
+                entry_p,
+                n_frames=n_frames,
+                n_entries=len(memory),
+                first_frame=window - 1,
+                trigger_frames=config.metric.trigger_frames,
+                threshold=config.metric.threshold,
+                batch=config.score_batch,
+            )
+            return task_switches(switch_frames, repeat.sections, config.metric)
+
+        predictions = raw
+        if gate is not None:
+            live = progress_features(repeat.frames)
+            predictions = gate_probabilities(raw, open_loop_gate(memory, repeat, live, gate))
+        loop = closed_loop(gate)
+        ungated_loop = closed_loop(None) if gate is not None and config.gate == "both" else None
         task.advance(n_frames - n_frames / 2)
     seconds = time.perf_counter() - started
-    return EvalResult(
-        detector=scorer.name,
-        teach=memory.source,
-        repeat=str(repeat.path),
-        sequence=repeat.sequence,
-        sections=repeat.sections,
-        predictions=predictions,
-        report=score_one_shot(predictions, repeat.sections, config=metric),
-        closed_loop=task_switches(switch_frames, repeat.sections, metric),
-        seconds=seconds,
-        sections_source={
-            "teach": memory_source(memory),
-            "repeat": repeat.source or "given with the run",
-        },
-    )
+
+    def result(p: np.ndarray, replay: ClosedLoop, gated: bool) -> EvalResult:
+        return EvalResult(
+            detector=scorer.name if gated or gate is None else scorer.name + UNGATED_SUFFIX,
+            teach=memory.source,
+            repeat=str(repeat.path),
+            sequence=repeat.sequence,
+            sections=repeat.sections,
+            predictions=p,
+            report=score_one_shot(p, repeat.sections, config=config.metric),
+            closed_loop=replay,
+            seconds=seconds,
+            sections_source={
+                "teach": memory_source(memory),
+                "repeat": repeat.source or "given with the run",
+            },
+            gate=gate.to_dict() if gated and gate is not None else None,
+            ungated=None if ungated_loop is None or not gated else result(raw, ungated_loop, False),
+        )
+
+    return result(predictions, loop, True)
+
+
+def memory_gate(memory: Memory) -> GateConfig | None:
+    """The progress gate a memory was taught with (None: a version 1 memory, or no gate)."""
+    gate = memory.gate
+    return None if gate is None else GateConfig.from_dict(gate)
+
+
+def open_loop_gate(
+    memory: Memory, repeat: RepeatRun, live: np.ndarray, gate: GateConfig
+) -> np.ndarray:
+    """bool ``[N]``: the gate of every frame of the repeat run, each section of it aligned from
+    its true start with its memory entry's taught section."""
+    opened = np.zeros(repeat.frames.shape[0], dtype=bool)
+    for entry, section in enumerate(repeat.sections):
+        taught = memory.section_track(entry)
+        opened[section.start : section.stop] = gate_for(
+            live[section.start : section.stop], taught, gate
+        )[0]
+    return opened
+
+
+class ClosedLoopGate:
+    """The gate of the closed-loop replay: entry ``e``'s alignment starts at the frame after
+    the previous switch (entry 0 at frame 0), as in the navigators, and follows the frames the
+    replay asks for (in order)."""
+
+    def __init__(self, memory: Memory, live: np.ndarray, config: GateConfig) -> None:
+        self._memory = memory
+        self._live = live
+        self._config = config
+        self._trackers: dict[int, tuple[ProgressTracker, list[int], np.ndarray]] = {}
+
+    def opened(self, entry: int, frames: np.ndarray) -> np.ndarray:
+        """bool per frame of ``frames`` (consecutive, from where the entry's last call ended)."""
+        if entry not in self._trackers:
+            first = 0 if entry == 0 else int(frames[0])
+            tracker = ProgressTracker(self._memory.section_track(entry), self._config)
+            self._trackers[entry] = (tracker, [first], np.zeros(self._live.shape[0], dtype=bool))
+        tracker, cursor, opened = self._trackers[entry]
+        stop = int(frames[-1]) + 1
+        if stop > cursor[0]:
+            d = distances(self._live[cursor[0] : stop], tracker.taught)
+            for k in range(d.shape[0]):
+                opened[cursor[0] + k] = tracker.step_distances(d[k])
+            cursor[0] = stop
+        out: np.ndarray = opened[frames]
+        return out
+
+    def wrap(
+        self, score_entry: Callable[[int, np.ndarray], np.ndarray]
+    ) -> Callable[[int, np.ndarray], np.ndarray]:
+        """``score_entry`` with p set to 0 where the entry's gate is closed."""
+
+        def gated(entry: int, frames: np.ndarray) -> np.ndarray:
+            return gate_probabilities(score_entry(entry, frames), self.opened(entry, frames))
+
+        return gated
 
 
 def evaluate_one_shot(

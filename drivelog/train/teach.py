@@ -5,6 +5,11 @@ labelled dataset holds for it (refined ends included), else the label rule (the 
 its course, the label options, or the paper's); for each section, in order, its direction and its
 LAST 10 frames at model size go into the queue. The memory records where its sections came from
 (``meta["sections"]``). Nothing is trained.
+
+Version 2 memories also keep the progress feature of every teach frame (``track``) and the
+progress gate's config (``meta["gate"]``; ``gate=None``: none), so eval, repeat and the runtime
+fire only near the taught end of each section (`drivelog.train.progress`). `distinctiveness`
+says, per section, whether a detector could tell its end from the rest of the teach drive.
 """
 
 from __future__ import annotations
@@ -12,7 +17,7 @@ from __future__ import annotations
 import json
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Final
+from typing import TYPE_CHECKING, Any, Final
 
 import numpy as np
 
@@ -34,6 +39,7 @@ from drivelog.label.config import LabelConfig
 from drivelog.label.splitter import Section
 from drivelog.progress import NULL_PROGRESS, Progress
 from drivelog.train.channels import channel_mismatch, drive_channels
+from drivelog.train.progress import PROGRESS_FEATURES, GateConfig, progress_features
 from drivelog.train.sections import (
     LabelConfigLike,
     SectionsLike,
@@ -41,6 +47,9 @@ from drivelog.train.sections import (
     resolve_label_config,
     short_section_error,
 )
+
+if TYPE_CHECKING:
+    from drivelog.train.scorer import WindowScorer
 
 LABEL_CONFIG_KEYS: Final = ("label", "label_config")  # where a dataset's info.json keeps it
 
@@ -51,6 +60,7 @@ __all__ = [
     "dataset_channels",
     "dataset_frame_size",
     "dataset_label_config",
+    "distinctiveness",
     "resolve_label_config",
     "split_drive_log",
     "teach_memory",
@@ -130,6 +140,8 @@ def build_memory(
     window: int = WINDOW_FRAMES,
     channels: int | None = None,
     channels_of: str = "the model",
+    gate: GateConfig | None = GateConfig(),  # noqa: B008 - frozen, so one shared default is fine
+    scorer: WindowScorer | None = None,
     progress: Progress = NULL_PROGRESS,
 ) -> Memory:
     """The memory queue of one teach run, in memory (`teach_memory` also writes it).
@@ -137,6 +149,10 @@ def build_memory(
     ``label_config``: a `SectionSource` (a dataset's sections, else a rule), a label config
     (or its dict), or None (the paper's rule). ``channels``: the channel count the model takes
     (``channels_of`` names it); a drive with another count is refused before any decoding.
+    ``gate``: the progress gate's config stored in the memory (None: no gate; the track of
+    progress features is stored either way). ``scorer``: a detector to judge, per section,
+    whether its end is distinctive from the teach drive alone (`distinctiveness`, stored in
+    ``meta["distinctiveness"]``).
     """
     drive_log = Path(drive_log)
     check_drive_channels(drive_log, channels, channels_of)
@@ -147,19 +163,25 @@ def build_memory(
         raise error
     with DriveLogReader(drive_log) as reader:
         meta = reader.meta
-    frames = []
-    with progress.task(f"teach {drive_log.name}", total=len(sections)) as task:
-        for section in sections:
-            frames.append(
-                read_model_frames(
-                    drive_log,
-                    height=height,
-                    width=width,
-                    start=section.stop - window,
-                    stop=section.stop,
-                )
-            )
-            task.advance()
+    first, last = sections[0].start, sections[-1].stop
+    with progress.task(f"teach {drive_log.name}", total=2) as task:
+        taught = read_model_frames(drive_log, height=height, width=width, start=first, stop=last)
+        task.advance()
+        track = progress_features(taught)
+        task.advance()
+    frames = [taught[s.stop - window - first : s.stop - first] for s in sections]
+    extra: dict[str, Any] = {}
+    if scorer is not None:
+        extra["distinctiveness"] = {
+            "detector": scorer.name,
+            "sections": distinctiveness(
+                scorer,
+                taught,
+                [(s.start - first, s.stop - first) for s in sections],
+                gate,
+                offset=first,
+            ),
+        }
     return Memory(
         frames=np.stack(frames),
         directions=tuple(s.direction for s in sections),
@@ -179,8 +201,73 @@ def build_memory(
             "height": height,
             "width": width,
             "window": window,
+            "track": {"start": first, "features": PROGRESS_FEATURES},
+            "gate": None if gate is None else gate.to_dict(),
+            **extra,
         },
+        track=track,
     )
+
+
+def distinctiveness(
+    scorer: WindowScorer,
+    frames: np.ndarray,
+    ranges: list[tuple[int, int]],
+    gate: GateConfig | None,
+    *,
+    end_frames: int = 30,
+    offset: int = 0,
+) -> list[dict[str, Any]]:
+    """Per section: could ``scorer`` tell its end from the rest of the teach drive?
+
+    The section's memory entry (its last ``window`` frames) is scored against every window of
+    the teach drive (``frames``, sections ``ranges`` in its frame indexes) whose last frame is
+    NOT in the section's last ``end_frames`` (the metric's end and buffer); frames are reported
+    as teach frames (``offset`` + index in ``frames``). ``max_other`` is the
+    highest such p and ``max_other_frame`` where; ``fires_elsewhere`` (and its first frame) says
+    whether 5 consecutive such windows pass (p > 0.5): the end has a look-alike a trigger would
+    take. With the gate, only windows of the section itself where the gate would be open count
+    (``fires_in_gate``): ``distinct`` is the verdict under the memory's switching rule.
+    """
+    from drivelog.train.evaluate import embed_frames, frame_windows
+    from drivelog.train.metric import true_runs
+    from drivelog.train.trigger import TRIGGER_FRAMES, TRIGGER_THRESHOLD
+
+    window = int(scorer.window)
+    embeddings = embed_frames(scorer, frames)
+    windows = frame_windows(embeddings, window)  # row k ends at frame k + window - 1
+    last = np.arange(window - 1, frames.shape[0])
+    out = []
+    for start, stop in ranges:
+        reference = np.ascontiguousarray(windows[stop - window : stop - window + 1])
+        p = np.empty(windows.shape[0], dtype=np.float64)
+        for k in range(0, windows.shape[0], 512):
+            test = np.ascontiguousarray(windows[k : k + 512])
+            ref = np.repeat(reference, test.shape[0], axis=0)
+            p[k : k + test.shape[0]] = np.asarray(scorer.score(ref, test)).reshape(-1)
+        other = (last < stop - end_frames) | (last >= stop)
+        above = (p > TRIGGER_THRESHOLD) & other
+        fires = [a for a, z in true_runs(above) if z - a >= TRIGGER_FRAMES]
+        in_gate = np.zeros_like(other)
+        if gate is not None:
+            opens = max(start, stop - 1 - gate.open_frames)
+            in_gate = other & (last >= opens) & (last < stop)
+        fires_gated = [a for a, z in true_runs(above & in_gate) if z - a >= TRIGGER_FRAMES]
+        masked = np.where(other, p, -np.inf)
+        best = int(np.argmax(masked))
+        out.append(
+            {
+                "max_other": float(masked[best]) if np.isfinite(masked[best]) else None,
+                "max_other_frame": int(last[best]) + offset if np.isfinite(masked[best]) else None,
+                "fires_elsewhere": bool(fires),
+                "first_false_trigger_frame": int(last[fires[0]]) + TRIGGER_FRAMES - 1 + offset
+                if fires
+                else None,
+                "fires_in_gate": bool(fires_gated),
+                "distinct": not (fires_gated if gate is not None else fires),
+            }
+        )
+    return out
 
 
 def teach_memory(
@@ -192,6 +279,8 @@ def teach_memory(
     width: int = DEFAULT_WIDTH,
     channels: int | None = None,
     channels_of: str = "the model",
+    gate: GateConfig | None = GateConfig(),  # noqa: B008 - frozen, so one shared default is fine
+    scorer: WindowScorer | None = None,
     progress: Progress = NULL_PROGRESS,
 ) -> Memory:
     """Teach a path from one drive: write its memory queue to ``out`` (an ``.npz``) and return it.
@@ -208,6 +297,8 @@ def teach_memory(
         width=width,
         channels=channels,
         channels_of=channels_of,
+        gate=gate,
+        scorer=scorer,
         progress=progress,
     )
     write_memory(Path(out), memory)

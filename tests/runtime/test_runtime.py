@@ -134,3 +134,43 @@ def test_an_exported_trained_ensemble_drives_like_the_torch_navigator(
     np.testing.assert_allclose(p_got, p_want, atol=1e-5)
     steering = np.array([[a["steering"], b["steering"]] for a, b in zip(got, want, strict=True)])
     np.testing.assert_allclose(steering[:, 0], steering[:, 1], atol=STEERING_ATOL)
+
+
+def test_with_a_tight_progress_gate_both_navigators_and_the_replay_switch_at_the_same_frames(
+    course: Course,
+    export_dir: Path,
+    centred_mcn_checkpoint: Path,
+    steer_checkpoint: Path,
+    tmp_path: Path,
+) -> None:
+    """The gate (issue 18) is one rule: a memory whose gate opens 8 taught frames before each
+    end changes where the centred model switches, the same way in the torch navigator, the
+    torch-free runtime and eval's closed-loop replay."""
+    from drivelog.io.memory import write_memory
+    from drivelog.train.evaluate import evaluate_loaded, load_repeat_run
+    from drivelog.train.progress import GateConfig
+    from drivelog.train.scorers import load_scorer
+    from drivelog.train.teach import build_memory
+
+    memory = build_memory(
+        course.teach, height=16, width=24, gate=GateConfig(open_frames=8, start_slack=4)
+    )
+    path = tmp_path / "tight.npz"
+    write_memory(path, memory)
+    torch_nav = Navigator.from_files(path, centred_mcn_checkpoint, steer_checkpoint, threads=1)
+    runtime = RuntimeNavigator.from_files(path, export_dir, threads=1)
+    want, got = _drive(torch_nav, course.repeat_frames), _drive(runtime, course.repeat_frames)
+    assert _switches(got) == _switches(want)
+    assert [r["gate_open"] for r in got] == [r["gate_open"] for r in want]
+    assert {r["gate_open"] for r in got} >= {True, False}  # the gate did shut and open
+    replay = evaluate_loaded(
+        load_scorer(centred_mcn_checkpoint),
+        memory,
+        load_repeat_run(course.repeat, height=16, width=24),
+    ).closed_loop
+    assert [s.switch_frame for s in replay.switches if s.switch_frame is not None] == _switches(got)
+    ungated = _drive(
+        RuntimeNavigator.from_files(course.memory_path, export_dir, threads=1),
+        course.repeat_frames,
+    )
+    assert _switches(ungated) != _switches(got)  # the gate moved the switches

@@ -27,6 +27,7 @@ from drivelog.train.evaluate import (
     load_repeat_run,
     replay_queue,
 )
+from drivelog.train.progress import GateConfig
 from drivelog.train.teach import build_memory, teach_memory
 from tests.factories import steering_profile
 
@@ -158,11 +159,42 @@ def test_long_course_constant_one_by_hand(drive_log_factory: Callable[..., Path]
     # into E -> no failure. score = (0 * 0) ** (1/2) * 0.5 = 0.
     steering = steering_profile([("straight", 60), ("right", 40)])
     path = drive_log_factory(steering_norm=steering, width=84, height=47)
-    result = evaluate_one_shot(ConstantScorer(0.9), path, path)
+    result = evaluate_one_shot(ConstantScorer(0.9), path, path, config=EvalConfig(gate="off"))
     s0, s1 = result.report.sections
     assert (s0.body_accuracy, s0.failure) == (0.0, True)
     assert (s1.body_accuracy, s1.failure, s1.trigger_success) == (0.0, False, True)
     assert result.score == 0.0
+    assert result.gate is None
+    assert result.ungated is None
+
+
+def test_the_progress_gate_shuts_p_until_40_taught_frames_before_the_end(
+    drive_log_factory: Callable[..., Path],
+) -> None:
+    # the same course, taught and repeated on one drive: the alignment is exact, so the gate of
+    # s0 [0, 60) opens at frame 60 - 1 - 40 = 19, of s1 [60, 100) at once (40 frames long).
+    # s0: body frames 9..18 (weights 20..11, 155 of 210) now say "not yet"; 19..29 are still
+    # positive and run into E: 11 > 10 body frames -> still a failure.
+    steering = steering_profile([("straight", 60), ("right", 40)])
+    path = drive_log_factory(steering_norm=steering, width=84, height=47)
+    result = evaluate_one_shot(ConstantScorer(0.9), path, path, config=EvalConfig(gate="both"))
+    p = result.predictions
+    assert (p[9:19] == 0.0).all()
+    assert p[19:] == pytest.approx(0.9)
+    assert np.isnan(p[:9]).all()
+    s0, _ = result.report.sections
+    assert s0.body_accuracy == pytest.approx(155 / 210)
+    assert s0.failure
+    assert result.gate == GateConfig().to_dict()
+    # the replay switches where the gate lets 5 frames in a row through: frame 23 (gate open
+    # from 19); entry 1's 40 taught frames are all within 40 of its end, so its gate is open
+    # from the frame after that switch on: 24..28
+    assert [s.switch_frame for s in result.closed_loop.switches] == [23, 28]
+    assert result.ungated is not None
+    assert result.ungated.detector == "constant-0.9 (no gate)"
+    assert [s.switch_frame for s in result.ungated.closed_loop.switches] == [13, 18]
+    off = evaluate_one_shot(ConstantScorer(0.9), path, path, config=EvalConfig(gate="off"))
+    np.testing.assert_array_equal(result.ungated.predictions, off.predictions)
 
 
 def test_teach_from_a_memory_file_gives_the_same_result(

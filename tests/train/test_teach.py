@@ -14,10 +14,12 @@ from drivelog.io.atomic import sha256_file
 from drivelog.io.drive_log import read_model_frames
 from drivelog.io.memory import read_memory
 from drivelog.label.config import LabelConfig
+from drivelog.train.progress import GateConfig, progress_features
 from drivelog.train.teach import (
     build_memory,
     dataset_frame_size,
     dataset_label_config,
+    distinctiveness,
     resolve_label_config,
     teach_memory,
 )
@@ -108,3 +110,55 @@ def test_a_section_shorter_than_a_window_is_refused(
     # the label rule's minimum section length absorbs the short turn
     memory = build_memory(path, label_config=LabelConfig(min_section_frames=10))
     assert memory.sequence == ("straight",)
+
+
+def test_the_memory_keeps_every_taught_frames_progress_feature(teach_run: Path) -> None:
+    memory = build_memory(teach_run)
+    assert memory.meta["format_version"] == 2
+    assert memory.track is not None
+    assert memory.track.shape == (106, 2 * 32 * 16)
+    np.testing.assert_array_equal(
+        memory.section_track(2),
+        progress_features(read_model_frames(teach_run, height=47, width=84)[55:86]),
+    )
+    assert memory.gate == GateConfig().to_dict()
+    assert build_memory(teach_run, gate=None).gate is None
+
+
+class EndOf:
+    """p = 1 for a window whose last frame's mean pixel equals the reference's last one."""
+
+    name = "end-of"
+    window = 10
+
+    def embed(self, frames: np.ndarray) -> np.ndarray:
+        return frames.reshape(frames.shape[0], -1).mean(axis=1, keepdims=True).astype(np.float32)
+
+    def score(self, reference: np.ndarray, test: np.ndarray) -> np.ndarray:
+        return (np.abs(reference[:, -1, 0] - test[:, -1, 0]) < 1e-3).astype(np.float32)
+
+
+def test_distinctiveness_flags_an_end_that_a_window_elsewhere_passes() -> None:
+    frames = np.zeros((100, 3, 4, 4), dtype=np.uint8)
+    frames[:, :, 0, 0] = np.arange(100, dtype=np.uint8)[:, None]  # every frame its own mean
+    frames[20:26] = frames[59]  # 6 frames early in section 0 look like its end (frame 59)
+    ranges = [(0, 60), (60, 100)]
+    ungated = distinctiveness(EndOf(), frames, ranges, None, offset=5)
+    assert ungated[0]["fires_elsewhere"]
+    assert not ungated[0]["distinct"]
+    assert ungated[0]["max_other"] == 1.0
+    assert ungated[0]["max_other_frame"] == 25
+    assert ungated[0]["first_false_trigger_frame"] == 29  # frames 20..24 + offset 5
+    assert not ungated[1]["fires_elsewhere"]
+    assert ungated[1]["distinct"]
+    gated = distinctiveness(EndOf(), frames, ranges, GateConfig(open_frames=30))
+    assert not gated[0]["fires_in_gate"]
+    assert gated[0]["distinct"]
+
+
+def test_teach_with_a_detector_stores_the_report(teach_run: Path) -> None:
+    memory = build_memory(teach_run, scorer=EndOf())
+    report = memory.meta["distinctiveness"]
+    assert report["detector"] == "end-of"
+    assert len(report["sections"]) == len(memory)
+    assert set(report["sections"][0]) >= {"max_other", "fires_elsewhere", "distinct"}
