@@ -50,6 +50,29 @@ def test_teach_writes_the_memory_and_lists_it(runs: tuple[Path, Path], tmp_path:
     assert read_memory(out).sequence == ("straight", "left", "straight")
 
 
+def test_teach_reports_each_ends_distinctiveness_and_the_gate(
+    runs: tuple[Path, Path], seqslam_json: Path, tmp_path: Path
+) -> None:
+    out = tmp_path / "memory.npz"
+    args = ["teach", str(runs[0]), "-o", str(out), "--model", str(seqslam_json), "-q"]
+    result = runner.invoke(app, args)
+    assert result.exit_code == 0, result.output
+    assert "progress gate: opens 40 taught frames before each section's end" in result.output
+    assert "distinctiveness by seqslam" in result.output
+    memory = read_memory(out)
+    report = memory.meta["distinctiveness"]
+    assert report["detector"] == "seqslam"
+    assert len(report["sections"]) == 3
+    assert all(isinstance(row["distinct"], bool) for row in report["sections"])
+    assert memory.gate is not None
+    assert memory.gate["open_frames"] == 40
+    plain = tmp_path / "plain.npz"
+    result = runner.invoke(app, ["teach", str(runs[0]), "-o", str(plain), "--no-gate", "-q"])
+    assert result.exit_code == 0, result.output
+    assert "progress gate: off (the paper's rule)" in result.output
+    assert read_memory(plain).gate is None
+
+
 def test_teach_takes_sections_and_size_from_a_dataset(
     runs: tuple[Path, Path], tmp_path: Path
 ) -> None:
