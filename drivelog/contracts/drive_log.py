@@ -1,6 +1,6 @@
 """The canonical drive log: one MCAP file per run.
 
-Layout (format version 1)
+Layout (format version 2)
 -------------------------
 A drive log is a sequence of *frames*. Frame ``k`` is written as:
 
@@ -14,6 +14,17 @@ A drive log is a sequence of *frames*. Frame ``k`` is written as:
 and every message of frame ``k`` carries MCAP ``sequence = k``, so readers group a frame without
 guessing from timestamps. Frame indexes run 0..N-1 without holes; a frame the recorder dropped shows
 as a time gap, not as a missing index. Timestamps are int64 nanoseconds.
+
+The control table (new in version 2): every frame's control sample again, as one MCAP attachment
+named ``drivelog.controls`` (media type ``application/x-npy``: a NumPy ``.npy`` array of
+`CONTROL_TABLE_DTYPE`, one row per frame in frame order), written when the drive log is finished
+(the mcap writer keeps the open chunk until its summary, so the table lies before the last chunk;
+the summary's attachment index points at it; log time = the first frame's, create time 0).
+The ``/control`` messages share the chunks with the images (so a viewer plays them together and a
+drive log cut short still holds its steering); the table lets a reader of the steering alone (label,
+plot, teach, repeat) read a few bytes a frame instead of every chunk: `DriveLogReader.controls`
+reads it where it is present and the ``/control`` messages otherwise (version 1, which has no table,
+stays readable).
 
 Cameras: ``cameras`` in the metadata lists the cameras in channel order. Stereo is
 ``["left", "right"]``; a mono recording has one camera (any name, usually ``"center"``), and later
@@ -44,11 +55,24 @@ if TYPE_CHECKING:
     import numpy as np
     import numpy.typing as npt
 
-DRIVE_LOG_FORMAT_VERSION: Final = 1
+DRIVE_LOG_FORMAT_VERSION: Final = 2
+# Versions this drivelog reads: 1 has no control table (its controls come from /control).
+READABLE_DRIVE_LOG_VERSIONS: Final = (1, 2)
 METADATA_NAME: Final = "drivelog"
 MCAP_PROFILE: Final = ""  # no ROS profile: the messages are protobuf and JSON
 
 CONTROL_TOPIC: Final = "/control"
+CONTROL_TABLE_ATTACHMENT: Final = "drivelog.controls"  # format version 2
+CONTROL_TABLE_MEDIA_TYPE: Final = "application/x-npy"
+# One row per frame, little-endian (the .npy header names it).
+CONTROL_TABLE_DTYPE: Final = (
+    ("frame_index", "<i8"),
+    ("log_time_ns", "<i8"),
+    ("steering_raw", "<f8"),
+    ("steering_norm", "<f8"),
+    ("throttle", "<f8"),
+    ("control_time_ns", "<i8"),
+)
 CONTROL_SCHEMA_NAME: Final = "drivelog.Control"
 IMAGE_SCHEMA_NAME: Final = "foxglove.CompressedImage"
 CALIBRATION_SCHEMA_NAME: Final = "foxglove.CameraCalibration"
@@ -291,12 +315,12 @@ class DriveLogMeta:
             version = int(version_text)
         except ValueError as err:
             raise ContractError(f"{path}: format_version {version_text!r} is not a number") from err
-        if version != DRIVE_LOG_FORMAT_VERSION:
+        if version not in READABLE_DRIVE_LOG_VERSIONS:
             raise FormatVersionError(
                 path,
                 "drive log",
                 version,
-                DRIVE_LOG_FORMAT_VERSION,
+                " or ".join(map(str, READABLE_DRIVE_LOG_VERSIONS)),
                 "re-ingest the original recording with this drivelog (`drivelog ingest`)",
             )
         required = ("course_id", "run_id", "fps", "cameras", "steering_calibration")

@@ -14,7 +14,10 @@ a **warning** leaves it usable. The checks, in order:
 - stereo sync: each camera's image within the sync tolerance of the first camera's;
 - gaps: frame intervals over 1.5 periods (frames the recorder dropped);
 - steering: raw values within the calibration's range, and the normalised values agree with it;
-- frame rate: the metadata's fps within 10 % of the measured median.
+- frame rate: the metadata's fps within 10 % of the measured median;
+- control table (format version 2, the ``drivelog.controls`` attachment): present, readable, and
+  holding exactly the ``/control`` messages' values frame by frame (steering readers use the
+  table; a viewer shows the messages). A version 1 drive log has none: a note says so.
 
 Before all of these, integrity: the summary's CRC, the data section's CRC (the metadata record,
 message indexes and chunk headers; drive logs carry it), every chunk's CRC, record header and
@@ -34,8 +37,9 @@ from typing import TYPE_CHECKING, Final
 import numpy as np
 
 from drivelog.contracts.drive_log import (
+    CONTROL_TABLE_ATTACHMENT,
     CONTROL_TOPIC,
-    DRIVE_LOG_FORMAT_VERSION,
+    READABLE_DRIVE_LOG_VERSIONS,
     image_topic,
 )
 from drivelog.errors import DriveLogFileError
@@ -98,6 +102,7 @@ def check_drive_log(path: Path, *, deep: bool = False) -> list[Problem]:
     problems.extend(_gaps(scan, meta))
     problems.extend(_steering(scan, meta))
     problems.extend(_frame_rate(scan, meta))
+    problems.extend(_control_table(scan, meta))
     if deep and not any(p.severity == ERROR for p in problems):
         problems.extend(_every_image(path, meta))
     return problems
@@ -184,7 +189,7 @@ def _structure(scan: DriveLogScan) -> list[Problem]:
 
 
 def _topics(scan: DriveLogScan, meta: DriveLogMeta) -> list[Problem]:
-    if meta.format_version != DRIVE_LOG_FORMAT_VERSION:  # from_record already refuses others
+    if meta.format_version not in READABLE_DRIVE_LOG_VERSIONS:  # from_record refuses others
         return [Problem(ERROR, "metadata", f"format version {meta.format_version}")]
     required = [image_topic(c) for c in meta.cameras] + [CONTROL_TOPIC]
     missing = [t for t in required if t not in scan.topic_counts]
@@ -335,6 +340,60 @@ def _frame_rate(scan: DriveLogScan, meta: DriveLogMeta) -> list[Problem]:
                 WARNING,
                 "fps",
                 f"metadata says {meta.fps:.2f} fps, the frames run at {median:.2f} fps (median)",
+            )
+        ]
+    return []
+
+
+def _control_table(scan: DriveLogScan, meta: DriveLogMeta) -> list[Problem]:
+    """The control table against the /control messages (the frame checks passed)."""
+    name = CONTROL_TABLE_ATTACHMENT
+    if scan.control_table_error is not None:
+        return [Problem(ERROR, "controls", f"{scan.control_table_error}; re-ingest the drive log")]
+    table = scan.control_table
+    if table is None:
+        if meta.format_version < 2:
+            return [
+                Problem(
+                    NOTE,
+                    "controls",
+                    f"format version {meta.format_version}: no control table ({name}), so "
+                    "reading the steering reads every chunk; `drivelog ingest` of this file "
+                    "writes one",
+                )
+            ]
+        return [
+            Problem(
+                WARNING,
+                "controls",
+                f"no control table ({name}) in a version {meta.format_version} drive log: "
+                "steering is read from /control (every chunk); re-ingest the file to add it",
+            )
+        ]
+    n = int(scan.frame_index.size)
+    if len(table) != n:
+        return [
+            Problem(
+                ERROR,
+                "controls",
+                f"the control table ({name}) holds {len(table)} frames, /control {n}; "
+                "re-ingest the drive log",
+            )
+        ]
+    differ = (
+        (table.log_time_ns != scan.control_time_ns)
+        | (table.steering_raw != scan.steering_raw)
+        | (table.steering_norm != scan.steering_norm)
+        | (table.throttle != scan.throttle)
+    )
+    if differ.any():
+        first = int(np.flatnonzero(differ)[0])
+        return [
+            Problem(
+                ERROR,
+                "controls",
+                f"the control table ({name}) disagrees with /control at {int(differ.sum())} "
+                f"frames (the first: frame {first}); re-ingest the drive log",
             )
         ]
     return []

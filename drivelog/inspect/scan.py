@@ -35,6 +35,7 @@ from drivelog.contracts.drive_log import (
 )
 from drivelog.errors import ContractError, DriveLogFileError
 from drivelog.ingest.detect import not_an_mcap
+from drivelog.io.drive_log import control_table_index, read_control_table
 from drivelog.io.mcap_stream import (
     DamageError,
     check_data_section,
@@ -44,6 +45,8 @@ from drivelog.io.mcap_stream import (
 
 if TYPE_CHECKING:
     from collections.abc import Iterator
+
+    from drivelog.io.drive_log import ControlTable
 
 
 DRIVE_LOG = "drive log"
@@ -87,6 +90,10 @@ class DriveLogScan:
     label_record: dict[str, str] | None = None  # the ``drivelog.label`` record of a label file
     label_count: int = 0  # messages on /labels
     damage: list[str] = field(default_factory=list)  # one line per damaged part
+    # the control table attachment (format version 2): None when absent or unreadable
+    has_control_table: bool = False
+    control_table: ControlTable | None = None
+    control_table_error: str | None = None  # why a present table could not be read
 
 
 def _read_errors() -> tuple[type[BaseException], ...]:
@@ -189,6 +196,13 @@ def scan_drive_log(path: Path, *, check_indexes: bool = True) -> DriveLogScan:
         def skipped(part: DamageError) -> None:
             damage.append(part.describe(origin))
 
+        table_index = control_table_index(summary)
+        if table_index is not None:
+            scan.has_control_table = True
+            try:
+                scan.control_table = read_control_table(stream, table_index, path)
+            except DriveLogFileError as err:
+                scan.control_table_error = str(err).removeprefix(f"{path}: ")
         if summary.chunk_indexes:
             try:
                 _collect(

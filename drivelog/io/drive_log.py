@@ -6,6 +6,7 @@ import dataclasses
 import functools
 import json
 import struct
+import zlib
 from dataclasses import dataclass
 from math import isfinite
 from pathlib import Path
@@ -19,12 +20,17 @@ from drivelog.contracts.drive_log import (
     CHUNK_COMPRESSIONS,
     CONTROL_JSON_SCHEMA,
     CONTROL_SCHEMA_NAME,
+    CONTROL_TABLE_ATTACHMENT,
+    CONTROL_TABLE_DTYPE,
+    CONTROL_TABLE_MEDIA_TYPE,
     CONTROL_TOPIC,
     DEFAULT_CHUNK_COMPRESSION,
     DEFAULT_CHUNK_SIZE_BYTES,
+    DRIVE_LOG_FORMAT_VERSION,
     IMAGE_SCHEMA_NAME,
     MCAP_PROFILE,
     METADATA_NAME,
+    READABLE_DRIVE_LOG_VERSIONS,
     CameraModel,
     Control,
     DriveLogMeta,
@@ -34,7 +40,7 @@ from drivelog.contracts.drive_log import (
     image_topic,
 )
 from drivelog.errors import ContractError, DriveLogError
-from drivelog.io.atomic import partial_path
+from drivelog.io.atomic import is_partial, partial_path
 from drivelog.io.mcap_stream import StockWriter
 
 if TYPE_CHECKING:
@@ -169,6 +175,7 @@ class DriveLogWriter:
         compression: str = DEFAULT_CHUNK_COMPRESSION,
         chunk_size_bytes: int = DEFAULT_CHUNK_SIZE_BYTES,
         steering_calibration: SteeringCalibration | None = None,
+        format_version: int = DRIVE_LOG_FORMAT_VERSION,
     ) -> None:
         from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
         from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
@@ -176,11 +183,18 @@ class DriveLogWriter:
 
         if not cameras:
             raise DriveLogError(f"{path}: a drive log needs at least one camera")
+        if format_version not in READABLE_DRIVE_LOG_VERSIONS:
+            raise DriveLogError(
+                f"{path}: drivelog writes drive log format versions "
+                f"{', '.join(map(str, READABLE_DRIVE_LOG_VERSIONS))}, not {format_version}"
+            )
+        self.format_version = format_version
         self.path = Path(path)
         self.cameras = tuple(cameras)
         self.camera_models = dict(camera_models or {})
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._tmp = partial_path(self.path)
+        # a path `atomic_path` handed out is already a temporary name: written in place
+        self._tmp = self.path if is_partial(self.path) else partial_path(self.path)
         self._stream: IO[bytes] = self._tmp.open("wb")
         self._writer = MCAP_WRITER(
             self._stream,
@@ -231,6 +245,7 @@ class DriveLogWriter:
         self.frame_count = 0
         self.first_time_ns: int | None = None
         self.last_time_ns: int | None = None
+        self._control_rows: list[tuple[int, int, float, float, float, int]] = []
         self._done = False
 
     def _write_calibrations(self, time_ns: int) -> None:
@@ -291,12 +306,17 @@ class DriveLogWriter:
                 _image_trailer(image.format, frame_id),
             )
             add(channel, t, t, index, parts)
-        control = control_json_bytes(
-            index,
-            steering_raw,
-            steering_norm,
-            throttle,
-            log_time_ns if control_time_ns is None else control_time_ns,
+        held_ns = log_time_ns if control_time_ns is None else control_time_ns
+        control = control_json_bytes(index, steering_raw, steering_norm, throttle, held_ns)
+        self._control_rows.append(
+            (
+                index,
+                log_time_ns,
+                float(steering_raw),
+                float(steering_norm),
+                float(throttle),
+                int(held_ns),
+            )
         )
         add(self._control_channel, log_time_ns, log_time_ns, index, (control,))
         self.frame_count += 1
@@ -322,7 +342,21 @@ class DriveLogWriter:
             frame_count=self.frame_count,
             camera_models=meta.camera_models or self.camera_models,
             drivelog_version=meta.drivelog_version or __version__,
+            # the layout this writer wrote (a meta read from an older drive log says its own);
+            # a version this drivelog does not know is written as given (tests of refusal)
+            format_version=(
+                self.format_version
+                if meta.format_version in READABLE_DRIVE_LOG_VERSIONS
+                else meta.format_version
+            ),
         )
+        if self.format_version >= 2:
+            self._writer.add_attachment(
+                CONTROL_TABLE_ATTACHMENT,
+                CONTROL_TABLE_MEDIA_TYPE,
+                control_table_bytes(self._control_rows),
+                log_time=self.first_time_ns or 0,
+            )
         self._writer.add_metadata(METADATA_NAME, meta.to_record())
         self._writer.finish()
         self._stream.close()
@@ -348,6 +382,88 @@ class DriveLogWriter:
     ) -> None:
         if exc_type is not None or not self._done:
             self.abort()
+
+
+def control_table_bytes(rows: Sequence[tuple[int, int, float, float, float, int]]) -> bytes:
+    """The control table attachment's bytes (a ``.npy`` of `CONTROL_TABLE_DTYPE`)."""
+    import io
+
+    table = np.array(rows, dtype=np.dtype(list(CONTROL_TABLE_DTYPE)))
+    out = io.BytesIO()
+    np.lib.format.write_array(out, table, allow_pickle=False)
+    return out.getvalue()
+
+
+_ATTACHMENT_HEAD: Final = struct.Struct("<BQQQ")  # opcode, length, log time, create time
+
+
+def read_attachment(stream: IO[bytes], index: Any) -> bytes:
+    """The data of the attachment an ``AttachmentIndex`` points at: one read of its record,
+    its CRC checked where written. `DriveLogError` if the record is not what the index says."""
+    stream.seek(int(index.offset))
+    record = stream.read(int(index.length))
+    what = f"the attachment {index.name!r} at byte {index.offset}"
+    try:
+        opcode, length, _log, _create = _ATTACHMENT_HEAD.unpack_from(record, 0)
+        if opcode != 0x09 or length + 9 != len(record):
+            raise DriveLogError(f"{what} is not where the summary says")
+        at = _ATTACHMENT_HEAD.size
+        for _text in range(2):  # name, media type
+            (n,) = struct.unpack_from("<I", record, at)
+            at += 4 + n
+        (size,) = struct.unpack_from("<Q", record, at)
+        at += 8
+        data = record[at : at + size]
+        (crc,) = struct.unpack_from("<I", record, at + size)
+    except struct.error as err:
+        raise DriveLogError(f"{what} is cut short ({err})") from err
+    if len(data) != size or (crc != 0 and zlib.crc32(record[9 : at + size]) != crc):
+        raise DriveLogError(f"{what} fails its CRC (its bytes changed since it was written)")
+    return data
+
+
+def control_table_index(summary: Any) -> Any | None:
+    """The summary's ``AttachmentIndex`` of the control table (None: the drive log has none,
+    as version 1 and a salvaged-from-cut file before re-ingest do not)."""
+    indexes = getattr(summary, "attachment_indexes", None) or []
+    return next((a for a in indexes if a.name == CONTROL_TABLE_ATTACHMENT), None)
+
+
+def read_control_table(stream: IO[bytes], index: Any, path: Path) -> ControlTable:
+    """The control table an ``AttachmentIndex`` points at: one read of its record, its CRC and
+    columns checked. `DriveLogError` naming ``path`` when it is damaged or not a control table."""
+    import io
+
+    try:
+        data = read_attachment(stream, index)
+    except DriveLogError as err:
+        raise DriveLogError(
+            f"{path}: {err}; check it with `drivelog doctor {path}`, re-ingest it to rewrite it"
+        ) from err
+    try:
+        table = np.lib.format.read_array(io.BytesIO(data), allow_pickle=False)
+    except (ValueError, EOFError, OSError) as err:
+        raise DriveLogError(
+            f"{path}: the control table is not a readable .npy ({err}); check it with "
+            f"`drivelog doctor {path}`"
+        ) from err
+    names = tuple(name for name, _ in CONTROL_TABLE_DTYPE)
+    if (
+        table.ndim != 1
+        or table.dtype.names != names
+        or not np.array_equal(table["frame_index"], np.arange(len(table)))
+    ):
+        raise DriveLogError(
+            f"{path}: the control table's columns or frame indexes are not "
+            f"{CONTROL_TABLE_ATTACHMENT}'s; check it with `drivelog doctor {path}`"
+        )
+    return ControlTable(
+        frame_index=table["frame_index"].astype(np.int64),
+        log_time_ns=table["log_time_ns"].astype(np.int64),
+        steering_raw=table["steering_raw"].astype(np.float64),
+        steering_norm=table["steering_norm"].astype(np.float64),
+        throttle=table["throttle"].astype(np.float64),
+    )
 
 
 @dataclass(frozen=True, slots=True)
@@ -378,7 +494,9 @@ class Frame:
 class DriveLogReader:
     """Read a drive log. Raises `DriveLogError`/`ContractError` naming the file on bad input."""
 
-    def __init__(self, path: Path) -> None:
+    def __init__(self, path: Path, *, stream: IO[bytes] | None = None) -> None:
+        """``stream``: the file opened (binary, seekable) by the caller, who may wrap it; the
+        reader closes it. Default: ``path`` opened for reading."""
         from mcap.exceptions import McapError
         from mcap.reader import SeekingReader
 
@@ -387,7 +505,7 @@ class DriveLogReader:
             raise DriveLogError(f"{self.path}: no such drive log file")
         from drivelog.io.mcap_stream import check_summary
 
-        self._stream = self.path.open("rb")
+        self._stream = self.path.open("rb") if stream is None else stream
         damage = check_summary(self._stream, self.path.stat().st_size)
         if damage is not None and damage.start_ns is None and "CRC" in damage.what:
             self._stream.close()
@@ -444,6 +562,7 @@ class DriveLogReader:
             raise
         self._topics = {image_topic(c): k for k, c in enumerate(self.meta.cameras)}
         self._controls: ControlTable | None = None
+        self._control_table = control_table_index(summary)
 
     def close(self) -> None:
         self._stream.close()
@@ -498,7 +617,17 @@ class DriveLogReader:
             yield channel, message
 
     def controls(self) -> ControlTable:
-        """The control sample of every frame (reads only the control messages' chunks)."""
+        """The control sample of every frame: from the control table (format version 2: a few
+        bytes a frame), else from the ``/control`` messages (version 1: every chunk they share
+        with the images)."""
+        if self._controls is None and self._control_table is not None:
+            table = read_control_table(self._stream, self._control_table, self.path)
+            if self.meta.frame_count and len(table) != self.meta.frame_count:
+                raise DriveLogError(
+                    f"{self.path}: the control table holds {len(table)} frames, the metadata "
+                    f"says {self.meta.frame_count}; check it with `drivelog doctor {self.path}`"
+                )
+            self._controls = table
         if self._controls is None:
             rows: list[tuple[int, int, float, float, float]] = []
             for _channel, message in self.messages([CONTROL_TOPIC]):

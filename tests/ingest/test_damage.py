@@ -125,8 +125,10 @@ def test_the_damage_names_the_chunk_and_its_time_span(tmp_path: Path) -> None:
     )
     result = runner.invoke(app, ["doctor", str(path)])
     assert f"{path}: error: {expected}" in result.output
-    with DriveLogReader(path) as reader, pytest.raises(Exception, match="damaged: bytes"):
-        reader.controls()
+    with DriveLogReader(path) as reader:
+        assert len(reader.controls()) == 60  # the control table (its own CRC) is intact
+        with pytest.raises(Exception, match="damaged: bytes"):
+            list(reader.iter_frames())
 
 
 def test_a_damaged_message_index_is_named_by_doctor(tmp_path: Path) -> None:
@@ -154,9 +156,12 @@ def test_a_damaged_summary_is_named(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize("damage", [DAMAGE[0], DAMAGE[-1]])
-def test_label_and_pairs_build_refuse_a_damaged_drive_log(
+def test_pairs_build_refuses_a_damaged_drive_log_that_label_never_reads(
     damage: dict[str, Any], tmp_path: Path
 ) -> None:
+    """Label reads only the control table (drive log format version 2), so damage among the
+    images leaves its sections as they were; pairs build, which reads the images, names it."""
+    from drivelog.io.dataset import read_dataset
     from tests.label.conftest import write_course
 
     drives = tmp_path / "drives"
@@ -165,8 +170,8 @@ def test_label_and_pairs_build_refuse_a_damaged_drive_log(
     assert runner.invoke(app, ["label", str(drives), "-o", str(dataset), "-q"]).exit_code == 0
     flip(runs[1], **damage)
     result = runner.invoke(app, ["label", str(drives), "-o", str(tmp_path / "ds2"), "-q"])
-    assert result.exit_code != 0
-    assert "damaged: bytes" in " ".join(result.output.split())
+    assert result.exit_code == 0, result.output
+    assert read_dataset(tmp_path / "ds2").sections.equals(read_dataset(dataset).sections)
     result = runner.invoke(app, ["pairs", "build", str(dataset), "-q", "-j", "1"])
     assert result.exit_code not in (0, 3), result.output
     assert "damaged: bytes" in " ".join(result.output.split())

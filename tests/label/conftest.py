@@ -58,14 +58,16 @@ def write_course(
 
 
 def write_future_drive_log(path: Path) -> Path:
-    """A drive log that says it is format version 2 (this drivelog reads 1)."""
+    """A drive log that says it is format version 99 (this drivelog reads 1 and 2)."""
     with DriveLogWriter(path, cameras=["center"]) as writer:
         for i in range(3):
             image = encode_jpeg(synthetic_image(i, 0, 84, 47), 80)
             writer.add_frame(
                 [CameraImage(i, image)], log_time_ns=i, steering_raw=0, steering_norm=0, throttle=0
             )
-        writer.finish(DriveLogMeta("c", "r", 30.0, ("center",), PWM, "x", "test", format_version=2))
+        writer.finish(
+            DriveLogMeta("c", "r", 30.0, ("center",), PWM, "x", "test", format_version=99)
+        )
     return path
 
 

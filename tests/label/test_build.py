@@ -203,7 +203,7 @@ def test_no_usable_run_is_an_error(drive: Callable[..., Path], tmp_path: Path) -
 
 def test_a_drive_log_of_an_unknown_format_version_is_refused(tmp_path: Path) -> None:
     path = write_future_drive_log(tmp_path / "future.mcap")
-    with pytest.raises(FormatVersionError, match="drive log format version 2 is not supported"):
+    with pytest.raises(FormatVersionError, match="drive log format version 99 is not supported"):
         label_drives([path], tmp_path / "ds", LabelConfig())
 
 

@@ -87,8 +87,8 @@ def test_label_refuses_an_unknown_drive_log_version(tmp_path: Path) -> None:
     result = runner.invoke(app, ["label", str(path), "-o", str(tmp_path / "d"), "-q"])
     assert result.exit_code == 1
     assert result.stderr.startswith(
-        f"error: {path}: drive log format version 2 is not supported (this drivelog reads "
-        "version 1); re-ingest the original recording"
+        f"error: {path}: drive log format version 99 is not supported (this drivelog reads "
+        "version 1 or 2); re-ingest the original recording"
     )
     junk = tmp_path / "junk.mcap"
     junk.write_bytes(b"\x89MCAP0\r\n")
