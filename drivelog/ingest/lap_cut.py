@@ -49,7 +49,7 @@ from drivelog.ingest.laps import (
     thumbnail,
     thumbnail_size,
 )
-from drivelog.io.atomic import atomic_open, write_json_atomic
+from drivelog.io.atomic import atomic_open, atomic_path, write_json_atomic
 from drivelog.io.paths import check_name
 from drivelog.progress import NULL_PROGRESS, Progress
 
@@ -241,7 +241,10 @@ def _write_lap(
 ) -> None:
     from drivelog.io.drive_log import CameraImage, DriveLogWriter
 
-    with DriveLogWriter(path, cameras=meta.cameras, camera_models=meta.camera_models) as writer:
+    with (
+        atomic_path(path) as tmp,
+        DriveLogWriter(tmp, cameras=meta.cameras, camera_models=meta.camera_models) as writer,
+    ):
         for frame in reader.iter_frames(lap.start, lap.stop):
             images = [
                 CameraImage(t, data, _image_format(data))
@@ -660,10 +663,7 @@ def plot_laps(
     """laps.png: the anchor's match strength over the drive (grey below the threshold), the cuts
     (gold) with each lap's number and strength, the partial laps shaded, and below it the view
     at every lap start side by side. Byte-identical for the same input."""
-    import matplotlib as mpl
-
-    mpl.use("Agg", force=False)
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.backends.backend_agg import FigureCanvasAgg  # the backend stays the caller's
     from matplotlib.figure import Figure
 
     fps = float(report["session"]["fps"] or 0.0)

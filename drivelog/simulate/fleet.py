@@ -252,6 +252,7 @@ def simulate_run(
     advance: Callable[[float], None] | None = None,
 ) -> RunResult:
     """Render and record one run of ``course`` into its drive log."""
+    from drivelog.io.atomic import atomic_path
     from drivelog.io.drive_log import CameraImage, DriveLogWriter
     from drivelog.io.images import encode_jpeg
     from drivelog.simulate.preview import compose_preview, preview_rows, write_preview
@@ -278,9 +279,12 @@ def simulate_run(
     kept: dict[int, np.ndarray] = {}
     t0 = int(plan.time_ns[0])
     pending = 0
-    with DriveLogWriter(
-        path, cameras=cameras, camera_models=models, steering_calibration=PWM
-    ) as writer:
+    with (
+        atomic_path(path) as tmp,
+        DriveLogWriter(
+            tmp, cameras=cameras, camera_models=models, steering_calibration=PWM
+        ) as writer,
+    ):
         for k in range(plan.n_frames):
             t_ns = int(plan.time_ns[k])
             pose = Pose(
@@ -433,8 +437,13 @@ _QUEUE: Any = None
 
 
 def _init_worker(queue: Any) -> None:
+    """A worker process (drivelog's own): its progress queue and one OpenCV thread (the
+    processes are the parallelism)."""
+    import cv2
+
     global _QUEUE  # noqa: PLW0603 - one queue per worker process, set once
     _QUEUE = queue
+    cv2.setNumThreads(1)
 
 
 def _report(n: float) -> None:

@@ -315,6 +315,18 @@ class Workspace:
                 [self.eval],
                 lambda: self.place("train", self.run),
             )
+        elif name == "simulate":
+            sim = self.root / "sim"
+            stage = Stage(
+                "simulate",
+                [
+                    *("simulate", "-o", "sim", "--courses", "1", "--runs", "2", "--seed", "3"),
+                    *("--sections", "4", "--image-size", "84x47", "-q"),
+                ],
+                [sim],
+                [sim],
+                lambda: None,
+            )
         elif name == "run":
             out = self.pipeline / "out"
             stage = Stage(

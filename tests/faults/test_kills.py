@@ -1,6 +1,7 @@
-"""kill -9 (and Ctrl-C) at seeded fault points of label, pairs build, train, eval and run: what a
-killed run leaves never looks complete, and the rerun removes its leftovers and writes, byte for
-byte, what an uninterrupted run writes (ingest's kills: tests/ingest/test_ingest_faults.py)."""
+"""kill -9 (and Ctrl-C) at seeded fault points of simulate, label, pairs build, train, eval and
+run: what a killed run leaves never looks complete, and the rerun removes its leftovers and
+writes, byte for byte, what an uninterrupted run writes (ingest's kills:
+tests/ingest/test_ingest_faults.py)."""
 
 from __future__ import annotations
 
@@ -28,7 +29,7 @@ from tests.faults.conftest import (
 pytestmark = pytest.mark.slow
 
 # fault points tried per stage in CI (DRIVELOG_FAULT_POINTS=all tries every one)
-POINTS = {"label": 2, "pairs": 2, "train": 1, "eval": 1, "run": 0}
+POINTS = {"simulate": 1, "label": 2, "pairs": 2, "train": 1, "eval": 1, "run": 0}
 
 
 def _named(trace: list[tuple[int, str, str]], event: str, name: str) -> list[int]:
@@ -38,11 +39,14 @@ def _named(trace: list[tuple[int, str, str]], event: str, name: str) -> list[int
 def _must(stage: Stage) -> list[int]:
     """Points always tried: train's between its best and its last checkpoint (issue 17); run's
     right after its training's last checkpoint, before the stage's record (the rerun resumes
-    a finished training: it must find nothing to do, not fail)."""
+    a finished training: it must find nothing to do, not fail); simulate's with its second drive
+    log complete under its temporary name (the rerun must not keep it, nor leave it behind)."""
     if stage.name == "train":
         return _named(stage.trace, "published", "best.pt")[:1]
     if stage.name == "run":
         return _named(stage.trace, "published", "last.pt")[:1]
+    if stage.name == "simulate":  # a drive log complete under its temporary name
+        return _named(stage.trace, "written", "r1.mcap")[:1]
     return []
 
 
@@ -88,6 +92,8 @@ def test_sigkill_at_fault_points_reruns_to_the_uninterrupted_outputs(
 ) -> None:
     stage = workspace.stage(name)
     assert stage.trace, "the stage passed no fault point"
+    # every drive log simulate writes goes through atomic_path (its fault points)
+    assert name != "simulate" or _must(stage), stage.trace
     points = pick_points(name, len(stage.trace), POINTS[name], must=_must(stage))
     for point in points:
         stage.reset()
