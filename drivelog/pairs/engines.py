@@ -6,14 +6,20 @@ shards byte for byte; results come back in plan order whatever order the work fi
 Ray: ``ray`` is imported here only (the optional extra ``drivelog[ray]``). An already initialised
 Ray is used as it is; otherwise ``ray.init()`` connects to the cluster in ``RAY_ADDRESS`` when set,
 or starts a local one (shut down again afterwards). Workers read the drive logs and write the shards
-by path, so on a cluster the dataset must sit on a filesystem every node shares.
+by (absolute) path, so on a cluster the dataset must sit on a filesystem every node shares: a first
+task on every node checks that it sees the dataset and the drive logs, and one that does not is a
+one-line error before any work. At most 2 tasks a cluster CPU are in flight (`in_flight_limit`).
+On one machine Ray adds nothing over the process pool (the same processes, plus Ray's own
+start-up and object store): use it for a cluster only.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from enum import StrEnum
-from typing import TYPE_CHECKING
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from drivelog.errors import PairsError
 from drivelog.pairs.frames import FrameUnit, ShardRecord, process_frame_unit
@@ -76,6 +82,44 @@ def _run_local(
     return [r for r in results if r is not None]
 
 
+def _visible(paths: list[str]) -> tuple[str, list[str]]:
+    """(this host, those of ``paths`` it cannot see): the Ray engine's first task on each node."""
+    import socket
+
+    return socket.gethostname(), [path for path in paths if not Path(path).exists()]
+
+
+def _check_nodes_see(ray: Any, units: Sequence[FrameUnit]) -> None:
+    """One task on every alive node of the cluster checks that it sees the dataset's frames
+    folder and every drive log; the first node that does not is one `PairsError` line."""
+    from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
+
+    frames_dirs = sorted({unit.frames_dir for unit in units})
+    paths = [str(Path(d).parent) for d in frames_dirs] + sorted({u.drive_path for u in units})
+    check = ray.remote(num_cpus=0, max_retries=0)(_visible)
+    nodes = [n for n in ray.nodes() if n.get("Alive") and n.get("Resources", {}).get("CPU")]
+    refs = [
+        check.options(
+            scheduling_strategy=NodeAffinitySchedulingStrategy(node["NodeID"], soft=False)
+        ).remote(paths)
+        for node in nodes
+    ]
+    for node, (host, missing) in zip(nodes, ray.get(refs), strict=True):
+        if missing:
+            more = f" (and {len(missing) - 1} more)" if len(missing) > 1 else ""
+            raise PairsError(
+                f"{missing[0]}: Ray node {host} ({node.get('NodeManagerAddress')}) cannot see "
+                f"it{more}; with --engine ray the dataset and its drive logs must lie on a "
+                f"filesystem every node shares, at the same path (or use --engine local)"
+            )
+
+
+def in_flight_limit(cpus: float) -> int:
+    """Ray tasks kept in flight: 2 a CPU of the cluster (as the process pool's 2 a worker), so
+    results and their memory stay bounded whatever the number of units."""
+    return max(2, 2 * int(cpus))
+
+
 def _run_ray(units: Sequence[FrameUnit], task: ProgressTask) -> list[list[ShardRecord]]:
     try:
         import ray
@@ -83,21 +127,37 @@ def _run_ray(units: Sequence[FrameUnit], task: ProgressTask) -> list[list[ShardR
         raise PairsError(
             "--engine ray needs Ray: pip install 'drivelog[ray]' (or use --engine local)"
         ) from err
+    # workers run elsewhere (another cwd, another node): they get absolute paths; the records
+    # they return name shards relative to the frames folder, so the manifest does not change
+    units = [
+        dataclasses.replace(
+            unit,
+            frames_dir=str(Path(unit.frames_dir).absolute()),
+            drive_path=str(Path(unit.drive_path).absolute()),
+        )
+        for unit in units
+    ]
     started = False
     if not ray.is_initialized():
         address = os.environ.get("RAY_ADDRESS") or None
         ray.init(address=address, include_dashboard=False, log_to_driver=False)
         started = True
     try:
+        if units:
+            _check_nodes_see(ray, units)
         remote = ray.remote(num_cpus=1, max_retries=0)(process_frame_unit)
-        refs = [remote.remote(unit) for unit in units]
-        index = {ref: k for k, ref in enumerate(refs)}
+        limit = in_flight_limit(ray.cluster_resources().get("CPU", 1))
         results: list[list[ShardRecord] | None] = [None] * len(units)
-        waiting = list(refs)
-        while waiting:
-            done, waiting = ray.wait(waiting, num_returns=1)
+        index: dict[Any, int] = {}
+        queue = iter(enumerate(units))
+        for k, unit in queue:  # at most `limit` tasks in flight: bounded memory
+            index[remote.remote(unit)] = k
+            if len(index) >= limit:
+                break
+        while index:
+            done, _ = ray.wait(list(index), num_returns=1)
             for ref in done:
-                k = index[ref]
+                k = index.pop(ref)
                 try:
                     results[k] = ray.get(ref)
                 except ray.exceptions.RayTaskError as err:
@@ -109,6 +169,9 @@ def _run_ray(units: Sequence[FrameUnit], task: ProgressTask) -> list[list[ShardR
                         f"{units[k].start_frame}..{units[k].stop_frame}: {err}"
                     ) from err
                 task.advance(units[k].stop_frame - units[k].start_frame)
+                nxt = next(queue, None)
+                if nxt is not None:
+                    index[remote.remote(nxt[1])] = nxt[0]
         return [r for r in results if r is not None]
     finally:
         if started:
