@@ -103,6 +103,7 @@ _METRIC = "The metric (SPEC §8; the defaults are the paper's)"
 # `MetricConfig`'s defaults, written out so `drivelog --help` need not import numpy (a test
 # checks that they agree).
 METRIC_DEFAULTS = {"end_frames": 15, "buffer_frames": 15, "trigger_frames": 5}
+GATE_OPEN_FRAMES = 40  # GateConfig().open_frames (drivelog.train.progress), kept import-free
 
 DatasetOption = Annotated[
     Path | None,
@@ -157,7 +158,7 @@ def teach(  # noqa: PLR0917 - typer maps every flag to an argument
     gate_open_frames: Annotated[
         int,
         typer.Option(help="The gate opens within N taught frames of a section's end.", min=0),
-    ] = 40,
+    ] = GATE_OPEN_FRAMES,
     label: LabelConfig | None = None,
     quiet: Quiet = False,
 ) -> None:
@@ -360,6 +361,14 @@ def evaluate(  # noqa: PLR0917 - typer maps every flag to an argument
             "(no gate)').",
         ),
     ] = "memory",
+    gate_open_frames: Annotated[
+        int,
+        typer.Option(
+            help="The gate of a memory taught here from a drive log opens within N taught "
+            "frames of a section's end (a memory file keeps its own).",
+            min=0,
+        ),
+    ] = GATE_OPEN_FRAMES,
     label: LabelConfig | None = None,
     quiet: Quiet = False,
 ) -> None:
@@ -372,6 +381,7 @@ def evaluate(  # noqa: PLR0917 - typer maps every flag to an argument
     )
     from drivelog.train.evaluate import EvalConfig
     from drivelog.train.metric import MetricConfig
+    from drivelog.train.progress import GateConfig
 
     from ..progress import RichProgress, stdout
 
@@ -394,7 +404,11 @@ def evaluate(  # noqa: PLR0917 - typer maps every flag to an argument
         dataset=dataset,
         out_dir=output,
         plots=plots,
-        config=EvalConfig(metric=metric, gate=gate),  # type: ignore[arg-type]
+        config=EvalConfig(
+            metric=metric,
+            gate=gate,  # type: ignore[arg-type]
+            teach_gate=GateConfig(open_frames=gate_open_frames),
+        ),
         label=label,
     )
     table = run_evaluation(request, progress=RichProgress(quiet=quiet or as_json))

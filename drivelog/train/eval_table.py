@@ -406,7 +406,7 @@ def evaluate_detectors(
                     "channels_of": channels_of,
                 }
                 if size not in memories:
-                    memories[size] = build_memory(pair.teach, **frames)
+                    memories[size] = build_memory(pair.teach, **frames, gate=config.teach_gate)
                 if size not in repeats:
                     repeats[size] = load_repeat_run(pair.repeat, **frames)
                 result = evaluate_loaded(detector, memories[size], repeats[size], config=config)

@@ -74,6 +74,9 @@ class EvalConfig:
     embed_batch: int = 256  # frames per `WindowScorer.embed` call
     score_batch: int = 512  # windows per `WindowScorer.score` call
     gate: GateMode = "memory"  # the memory's progress gate, "off", or "both" (also ungated)
+    teach_gate: GateConfig | None = field(default_factory=GateConfig)
+    """The gate of a memory taught here from a drive log (None: none; a memory file keeps its
+    own)."""
 
     def __post_init__(self) -> None:
         if self.embed_batch < 1 or self.score_batch < 1:
@@ -89,6 +92,7 @@ class EvalConfig:
             "embed_batch": self.embed_batch,
             "score_batch": self.score_batch,
             "gate": self.gate,
+            "teach_gate": None if self.teach_gate is None else self.teach_gate.to_dict(),
         }
 
 
@@ -619,6 +623,7 @@ def evaluate_one_shot(
             window=int(scorer.window),
             channels=channels,
             channels_of=model_label(scorer),
+            gate=(config or EvalConfig()).teach_gate,
             progress=progress,
         )
     repeat_run = load_repeat_run(

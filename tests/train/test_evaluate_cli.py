@@ -41,6 +41,13 @@ def test_cli_metric_defaults_are_the_metrics() -> None:
     assert {k: defaults[k] for k in METRIC_DEFAULTS} == METRIC_DEFAULTS
 
 
+def test_cli_gate_default_is_the_gates() -> None:
+    from cli.commands.evaluate import GATE_OPEN_FRAMES
+    from drivelog.train.progress import GateConfig
+
+    assert GateConfig().open_frames == GATE_OPEN_FRAMES
+
+
 def test_teach_writes_the_memory_and_lists_it(runs: tuple[Path, Path], tmp_path: Path) -> None:
     out = tmp_path / "memory.npz"
     result = runner.invoke(app, ["teach", str(runs[0]), "-o", str(out), "-q"])
