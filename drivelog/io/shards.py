@@ -469,30 +469,36 @@ class PairReader:
         Each batch is one section of one course; its frames are the distinct frames of its
         windows, read from the memory-mapped cache (a copy of a few MB per batch).
         """
-        frames = self.cache.array
         order = (
             np.random.default_rng(seed).permutation(self.num_batches)
             if shuffle
             else np.arange(self.num_batches)
         )
-        steps = np.arange(self.window, dtype=np.int64)
         for b in order:
-            lo, hi = int(self._batch_bounds[b]), int(self._batch_bounds[b + 1])
-            rows = np.concatenate(
-                [self._ref_row[lo:hi, None] + steps, self._test_row[lo:hi, None] + steps]
-            )
-            distinct, inverse = np.unique(rows, return_inverse=True)
-            inverse = inverse.reshape(rows.shape).astype(np.int64)
-            yield PairBatch(
-                frames=frames[distinct],
-                ref_index=inverse[: hi - lo],
-                test_index=inverse[hi - lo :],
-                label=self._label[lo:hi].copy(),
-                pair_id=self._pair_id[lo:hi].copy(),
-                batch_id=int(self._batch_ids[b]),
-                course_id=self._course_names[int(self._course_code[lo])],
-                section_index=int(self._section[lo]),
-            )
+            yield self.batch(int(b))
+
+    def batch(self, index: int) -> PairBatch:
+        """Batch ``index`` (0 .. num_batches - 1, in batch-id order) of the split: what
+        `batches` yields, read on its own (`drivelog.train.pair_dataset` samples by index)."""
+        if not 0 <= index < self.num_batches:
+            raise IndexError(f"batch {index} of {self.num_batches}")
+        steps = np.arange(self.window, dtype=np.int64)
+        lo, hi = int(self._batch_bounds[index]), int(self._batch_bounds[index + 1])
+        rows = np.concatenate(
+            [self._ref_row[lo:hi, None] + steps, self._test_row[lo:hi, None] + steps]
+        )
+        distinct, inverse = np.unique(rows, return_inverse=True)
+        inverse = inverse.reshape(rows.shape).astype(np.int64)
+        return PairBatch(
+            frames=self.cache.array[distinct],
+            ref_index=inverse[: hi - lo],
+            test_index=inverse[hi - lo :],
+            label=self._label[lo:hi].copy(),
+            pair_id=self._pair_id[lo:hi].copy(),
+            batch_id=int(self._batch_ids[index]),
+            course_id=self._course_names[int(self._course_code[lo])],
+            section_index=int(self._section[lo]),
+        )
 
     def run_frames(self, course_id: str, run_id: str) -> np.ndarray:
         """Every frame of one run, uint8 ``[N, C, H, W]``, a memory-mapped view (no copy)."""
