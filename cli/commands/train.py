@@ -67,7 +67,15 @@ MCN_HELP = (
     "drivelog train dataset -o runs/mcn --resume --epochs 20\n\n"
     "drivelog train dataset -o runs/mcn --val-pairs held-out.toml --val-every-steps 200\n\n"
     "drivelog train dataset -o runs/transformer --model transformer --seed 3\n\n"
-    "drivelog train dataset -o runs/l5 --layers 5 --memory l1cross+l2cross"
+    "drivelog train dataset -o runs/l5 --layers 5 --memory l1cross+l2cross\n\n"
+    "More than one process: start the same command under torch's launcher, e.g. "
+    "`torchrun --nproc-per-node 2 --no-python drivelog train dataset -o runs/mcn` (add "
+    "--nnodes, --node-rank and --rdzv-endpoint for several machines). DistributedDataParallel "
+    "(gloo on the CPU, nccl on CUDA): one step takes one --sections-per-step group on every "
+    "process, and rank 0 alone validates, prints and writes RUN. --resume starts every rank "
+    "from rank 0's last.pt, with the run's number of processes; every rank reads DATASET. "
+    "At one process the run is the plain command's, byte for byte. Under torchrun a run with "
+    "warnings exits 0 (torchrun counts any other status as a failed rank)."
 )
 
 
@@ -275,10 +283,20 @@ def train_mcn_command(  # noqa: PLR0917 - typer maps every flag to an argument
     quiet: Quiet = False,
 ) -> None:
     """Train the MCN (help text: `MCN_HELP`)."""
+    from drivelog.errors import TrainError
     from drivelog.io.shards import read_frames_manifest
+    from drivelog.train.distributed import world_from_env
     from drivelog.train.training import train_mcn
 
     from ..progress import RichProgress
+
+    world = world_from_env()
+    if world.distributed and members > 1:
+        raise TrainError(
+            f"--members {members} under torchrun ({world.world_size} processes): train the "
+            f"members one by one (--seed k -o RUN/member-k), or drop torchrun"
+        )
+    quiet = quiet or not world.main
 
     frames = read_frames_manifest(dataset)
     overrides = {
@@ -337,8 +355,10 @@ def train_mcn_command(  # noqa: PLR0917 - typer maps every flag to an argument
             raise typer.Exit(3)
         return
     result = train_mcn(dataset, output, config, progress=RichProgress(quiet=quiet))
+    if not world.main:
+        return
     _print_summary(result)
-    if result.warnings:
+    if result.warnings and not world.distributed:
         raise typer.Exit(3)
 
 

@@ -29,6 +29,10 @@ Every other file is the same, byte for byte, for the same data, seed and thread 
 ``max_minutes`` budget stops where the clock says, so such a run is not repeatable.
 
 `train_on_batches` is the same loop over any source of `PairBatch`es (tests, studies).
+
+Under ``torchrun`` (`drivelog.train.distributed`) every rank trains its share of each step's
+batches in DistributedDataParallel and only rank 0 validates and writes the run folder; at
+world size 1 nothing of that runs and the files are the single process's, byte for byte.
 """
 
 from __future__ import annotations
@@ -72,6 +76,7 @@ if TYPE_CHECKING:
     import torch
 
     from drivelog.io.shards import PairBatch
+    from drivelog.train.distributed import World
     from drivelog.train.model import MCN
     from drivelog.train.oneshot_val import OneShotValidation
     from drivelog.train.sections import SectionsLike
@@ -314,31 +319,65 @@ def train_step(
     device: str,
     bf16: bool,
     positive_weight: float = 1.0,
+    wrapped: Any = None,
 ) -> float:
     """One optimizer step on a merged batch; returns the loss (positives weighted by
-    ``positive_weight``)."""
+    ``positive_weight``). ``wrapped``: ``model``'s `StepLoss` in DistributedDataParallel, whose
+    backward all-reduces the gradients (None: one process)."""
     import torch
-    import torch.nn.functional as nnf
 
     frames = _tensor(merged.frames, device)
     with torch.autocast(device, dtype=torch.bfloat16, enabled=bf16):
-        if model.classifier is not None:
-            logits = model.classify(frames[_tensor(merged.class_rows, device)])
-            loss = nnf.cross_entropy(logits.float(), _tensor(merged.class_ids, device))
+        if wrapped is not None:  # DistributedDataParallel over a `StepLoss` of ``model``
+            loss = wrapped(frames, merged, device=device, positive_weight=positive_weight)
         else:
-            logits = model.forward_batch(
-                frames, _tensor(merged.ref_index, device), _tensor(merged.test_index, device)
-            )
-            weight = None
-            if positive_weight != 1.0:
-                weight = torch.tensor(positive_weight, dtype=torch.float32, device=device)
-            loss = nnf.binary_cross_entropy_with_logits(
-                logits.float(), _tensor(merged.label, device), pos_weight=weight
-            )
+            loss = step_loss(model, frames, merged, device=device, positive_weight=positive_weight)
     optimizer.zero_grad(set_to_none=True)
-    loss.backward()  # type: ignore[no-untyped-call]
+    loss.backward()
     optimizer.step()
     return float(loss.detach())
+
+
+def step_loss(
+    model: MCN, frames: torch.Tensor, merged: MergedBatch, *, device: str, positive_weight: float
+) -> torch.Tensor:
+    """The training loss of one merged batch (``frames``: its frames as a tensor)."""
+    import torch
+    import torch.nn.functional as nnf
+
+    if model.classifier is not None:
+        logits = model.classify(frames[_tensor(merged.class_rows, device)])
+        return nnf.cross_entropy(logits.float(), _tensor(merged.class_ids, device))
+    logits = model.forward_batch(
+        frames, _tensor(merged.ref_index, device), _tensor(merged.test_index, device)
+    )
+    weight = None
+    if positive_weight != 1.0:
+        weight = torch.tensor(positive_weight, dtype=torch.float32, device=device)
+    return nnf.binary_cross_entropy_with_logits(
+        logits.float(), _tensor(merged.label, device), pos_weight=weight
+    )
+
+
+def step_module(model: MCN) -> torch.nn.Module:
+    """``model``'s `step_loss` as a module's ``forward``: what DistributedDataParallel wraps
+    (it syncs gradients of what runs through its ``forward``; the MCN trains through
+    ``forward_batch`` / ``classify``)."""
+    import torch
+
+    class StepLoss(torch.nn.Module):
+        def __init__(self, inner: MCN) -> None:
+            super().__init__()
+            self.model = inner
+
+        def forward(
+            self, frames: torch.Tensor, merged: MergedBatch, *, device: str, positive_weight: float
+        ) -> torch.Tensor:
+            return step_loss(
+                self.model, frames, merged, device=device, positive_weight=positive_weight
+            )
+
+    return StepLoss(model)
 
 
 def predict_logits(
@@ -441,8 +480,11 @@ def calibrate_threshold(
 def train_mcn(
     dataset_root: Path, out_dir: Path, config: TrainConfig, *, progress: Progress = NULL_PROGRESS
 ) -> TrainResult:
-    """Train ``config.model`` on ``DATASET``'s pair shards into ``out_dir`` (module docstring)."""
+    """Train ``config.model`` on ``DATASET``'s pair shards into ``out_dir`` (module docstring;
+    under torchrun each rank its share, `drivelog.train.distributed`)."""
     from drivelog.io.shards import PairReader
+    from drivelog.train.distributed import world_from_env
+    from drivelog.train.pair_dataset import rank_steps
     from drivelog.train.sections import SectionSource
 
     train = PairReader(Path(dataset_root), split="train")
@@ -469,6 +511,7 @@ def train_mcn(
     classes = None
     if model_config.head == "classifier":
         classes = _dataset_classes(Path(dataset_root))
+    world = world_from_env()
     return train_on_batches(
         train,
         val if val.num_batches else None,
@@ -476,9 +519,10 @@ def train_mcn(
         config,
         progress=progress,
         classes=classes,
-        steps_per_epoch=math.ceil(train.num_batches / config.sections_per_step),
+        steps_per_epoch=rank_steps(train.num_batches, config.sections_per_step, world.world_size),
         dataset=dataset_identity(Path(dataset_root)),
         sections=SectionSource.from_dataset(Path(dataset_root)) if config.val_pairs else None,
+        world=world,
     )
 
 
@@ -525,6 +569,7 @@ def train_on_batches(
     steps_per_epoch: int | None = None,
     dataset: dict[str, Any] | None = None,
     sections: SectionsLike = None,
+    world: World | None = None,
 ) -> TrainResult:
     """The training loop over any source of `PairBatch`es (see the module docstring).
 
@@ -532,19 +577,43 @@ def train_on_batches(
     ``train``; ``steps_per_epoch`` sizes the progress bar; ``sections``: where the runs of
     ``config.val_pairs`` take their sections (None: SPEC §2's rule). One run writes into
     ``out_dir`` at a time: a second waits for the first (`hold_folder`), then finds its run there.
+
+    ``world`` (torchrun's ranks, `drivelog.train.distributed.world_from_env`; None: one
+    process): ``train`` must then read batches by index (`PairReader`,
+    `drivelog.train.pair_dataset.PairBatches`); each rank trains on its share, rank 0 alone
+    validates and writes ``out_dir``.
     """
-    with hold_folder(Path(out_dir), on_wait=progress.log):
-        return _train_on_batches(
-            train,
-            val,
-            Path(out_dir),
-            config,
-            progress=progress,
-            classes=classes,
-            steps_per_epoch=steps_per_epoch,
-            dataset=dataset,
-            sections=sections,
+    from drivelog.train.distributed import SINGLE, session
+
+    world = SINGLE if world is None else world
+    if world.distributed and not hasattr(train, "batch"):
+        raise TrainError(
+            f"{type(train).__name__}: training on {world.world_size} processes deals batches "
+            f"by index; pass a PairReader or drivelog.train.pair_dataset.PairBatches"
         )
+    device = resolve_device(config.device)
+    if not world.main:
+        progress = NULL_PROGRESS
+    with session(world, device):
+        if not world.main:  # rank 0 alone writes out_dir: the others need not see it
+            return _train_on_batches(
+                train, val, Path(out_dir), config, progress=progress, classes=classes,
+                steps_per_epoch=steps_per_epoch, dataset=dataset, sections=sections,
+                world=world,
+            )  # fmt: skip
+        with hold_folder(Path(out_dir), on_wait=progress.log):
+            return _train_on_batches(
+                train,
+                val,
+                Path(out_dir),
+                config,
+                progress=progress,
+                classes=classes,
+                steps_per_epoch=steps_per_epoch,
+                dataset=dataset,
+                sections=sections,
+                world=world,
+            )
 
 
 def _train_on_batches(
@@ -558,9 +627,11 @@ def _train_on_batches(
     steps_per_epoch: int | None,
     dataset: dict[str, Any] | None,
     sections: SectionsLike,
+    world: World,
 ) -> TrainResult:
     import torch
 
+    from drivelog.train import distributed as dist
     from drivelog.train.model import build_model
 
     started = time.perf_counter()
@@ -591,8 +662,22 @@ def _train_on_batches(
         config = dataclasses.replace(config, model=model_config)
     class_index = {name: k for k, name in enumerate(class_list)} if class_list else None
 
+    dist.check_agreement(
+        world,
+        {
+            "training options": {**_plain_train_config(config), "resume": config.resume},
+            "dataset": dataset or {},
+            "section-end classes": class_list,
+            "batches": getattr(train, "num_batches", None),
+        },
+    )
+    share: PairSource = train
+    if world.distributed:
+        from drivelog.train.pair_dataset import RankShare
+
+        share = RankShare(train, world, config.sections_per_step)  # type: ignore[arg-type]
     oneshot = None
-    if config.val_pairs:
+    if config.val_pairs and world.main:
         from drivelog.train.oneshot_val import OneShotValidation
 
         oneshot = OneShotValidation.load(
@@ -604,27 +689,16 @@ def _train_on_batches(
     optimizer = torch.optim.Adam(
         model.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay
     )
-    remove_stale_leftovers_of(out_dir)  # what a killed run left half-written
-    state = _RunState()
-    if config.resume:
-        state = _resume(last_path, model, optimizer, config, class_list)
-    elif last_path.exists():
-        raise TrainError(
-            f"{out_dir}: already holds a training run ({LAST_NAME}); pass --resume to continue "
-            f"it, or choose another output folder"
-        )
-    out_dir.mkdir(parents=True, exist_ok=True)
-    write_json_atomic(
-        out_dir / CONFIG_NAME,
-        {
-            "dataset": dataset or {},
-            "model_config": model_config.to_dict(),
-            "train_config": _plain_train_config(config),
-            "classes": class_list,
-            "device": device,
-            "precision": precision,
-        },
-    )
+    run = {"model": model, "optimizer": optimizer, "config": config, "classes": class_list}
+    where = {"dataset": dataset, "device": device, "precision": precision}
+    if world.distributed:
+        state = _start_ranks(world, out_dir, **run, **where)  # type: ignore[arg-type]
+    else:
+        state = _start(out_dir, **run, **where)  # type: ignore[arg-type]
+    wrapped = None
+    if world.distributed:
+        unused = model.classifier is not None
+        wrapped = dist.wrap_model(step_module(model), world, device, unused=unused)
     if val is None:
         warnings.append("no validation pairs: the best checkpoint is chosen by training loss")
     stopped = "epochs"
@@ -638,7 +712,7 @@ def _train_on_batches(
             if stopped == "epochs"
             else (f"step {state.step}", "--max-steps")
         )
-        if _finish_saved_run(out_dir, state):
+        if world.main and _finish_saved_run(out_dir, state):
             warnings.append(f"completed the run's missing {BEST_NAME} from {LAST_NAME}")
         progress.log(
             f"{out_dir}: the run is already complete at {done}; nothing to train (pass a "
@@ -648,12 +722,12 @@ def _train_on_batches(
     bf16 = precision == "bf16"
     deadline = None if config.max_minutes is None else started + config.max_minutes * 60.0
     for epoch in range(state.epoch, config.epochs if stopped == "epochs" else state.epoch):
-        torch.manual_seed(epoch_seed(config.seed, epoch))
+        torch.manual_seed(epoch_seed(config.seed, epoch) + world.rank * dist.RANK_SEED_STRIDE)
         model.train()
         losses: list[float] = []
         examples, seconds = 0, 0.0
         groups = group_batches(
-            train.batches(seed=epoch_seed(config.seed, epoch)), config.sections_per_step
+            share.batches(seed=epoch_seed(config.seed, epoch)), config.sections_per_step
         )
         complete = True
         description = f"train epoch {epoch + 1}/{config.epochs}"
@@ -667,7 +741,7 @@ def _train_on_batches(
             for k, group in enumerate(groups):
                 if k < state.epoch_step:
                     continue
-                if due:
+                if due and world.main:
                     point, timing = _end_epoch(
                         model, train, val, config, state, epoch=epoch, losses=losses,
                         examples=examples, seconds=seconds, partial=True, device=device,
@@ -679,20 +753,28 @@ def _train_on_batches(
                     model.train()
                 merged = merge_batches(group, class_index)
                 if config.views and model.classifier is None:
-                    merged = two_views_batch(merged, view_rng(config.seed, state.step))
+                    at = state.step * world.world_size + world.rank  # state.step at one process
+                    merged = two_views_batch(merged, view_rng(config.seed, at))
                 tick = time.perf_counter()
-                losses.append(
-                    train_step(
-                        model,
-                        optimizer,
-                        merged,
-                        device=device,
-                        bf16=bf16,
-                        positive_weight=config.positive_weight,
-                    )
+                loss = train_step(
+                    model,
+                    optimizer,
+                    merged,
+                    device=device,
+                    bf16=bf16,
+                    positive_weight=config.positive_weight,
+                    wrapped=wrapped,
                 )
+                count = int(merged.label.shape[0])
+                late = False
+                if world.distributed:  # every rank's loss and pairs; stop when any is late
+                    late = deadline is not None and time.perf_counter() >= deadline
+                    loss, count, late = dist.all_step_figures(
+                        world, loss, count, late, device=device
+                    )
+                losses.append(loss)
                 seconds += time.perf_counter() - tick
-                examples += int(merged.label.shape[0])
+                examples += count
                 state.step += 1
                 state.epoch_step = k + 1
                 bar.advance()
@@ -704,7 +786,9 @@ def _train_on_batches(
                     bar.update(description=f"{description} loss {recent:.3f}")
                 every = config.val_every_steps
                 due = every is not None and state.step % every == 0
-                reason = _budget_spent(config, state.step, deadline)
+                reason = _budget_spent(
+                    config, state.step, None if world.distributed else deadline
+                ) or ("max_minutes" if late else "")
                 if reason:
                     stopped = reason
                     complete = next(groups, None) is None
@@ -712,6 +796,10 @@ def _train_on_batches(
         state.examples += examples
         if complete:
             state.epoch, state.epoch_step = epoch + 1, 0
+        if not world.main:  # rank 0 validates and writes; the others go on to the next epoch
+            if stopped != "epochs":
+                break
+            continue
         metrics, timing = _end_epoch(
             model,
             train,
@@ -760,6 +848,92 @@ def _train_on_batches(
     )
 
 
+def _start(
+    out_dir: Path,
+    *,
+    model: MCN,
+    optimizer: torch.optim.Optimizer,
+    config: TrainConfig,
+    classes: list[str],
+    dataset: dict[str, Any] | None,
+    device: str,
+    precision: str,
+    world_size: int = 1,
+) -> _RunState:
+    """Clear what a killed run left, resume (or refuse to overwrite a run) and write
+    ``config.json``; the state to train on from."""
+    last_path = out_dir / LAST_NAME
+    remove_stale_leftovers_of(out_dir)  # what a killed run left half-written
+    state = _RunState(world_size=world_size)
+    if config.resume:
+        state = _resume(last_path, model, optimizer, config, classes, world_size=world_size)
+    elif last_path.exists():
+        raise TrainError(
+            f"{out_dir}: already holds a training run ({LAST_NAME}); pass --resume to continue "
+            f"it, or choose another output folder"
+        )
+    out_dir.mkdir(parents=True, exist_ok=True)
+    record: dict[str, Any] = {
+        "dataset": dataset or {},
+        "model_config": config.model.to_dict(),
+        "train_config": _plain_train_config(config),
+        "classes": classes,
+        "device": device,
+        "precision": precision,
+    }
+    if world_size > 1:
+        record["world_size"] = world_size
+    write_json_atomic(out_dir / CONFIG_NAME, record)
+    return state
+
+
+def _start_ranks(
+    world: World,
+    out_dir: Path,
+    *,
+    model: MCN,
+    optimizer: torch.optim.Optimizer,
+    config: TrainConfig,
+    classes: list[str],
+    dataset: dict[str, Any] | None,
+    device: str,
+    precision: str,
+) -> _RunState:
+    """`_start` on rank 0; the others resume from the bytes of rank 0's ``last.pt``, sent
+    through the process group (their own view of ``out_dir``, if any, is never read). An
+    error of rank 0's is raised on every rank."""
+    import tempfile
+
+    from drivelog.errors import DrivelogError
+    from drivelog.train.distributed import share_from_main
+
+    state, error, data = None, None, None
+    if world.main:
+        try:
+            state = _start(
+                out_dir, model=model, optimizer=optimizer, config=config, classes=classes,
+                dataset=dataset, device=device, precision=precision, world_size=world.world_size,
+            )  # fmt: skip
+            if config.resume:
+                data = (out_dir / LAST_NAME).read_bytes()
+        except DrivelogError as err:
+            error = str(err)
+            share_from_main(world, (error, None))
+            raise
+    error, data = share_from_main(world, (error, data))
+    if world.main:
+        assert state is not None
+        return state
+    if error is not None:
+        raise TrainError(f"rank 0: {error}")
+    if data is None:
+        return _RunState(world_size=world.world_size)
+    with tempfile.TemporaryDirectory(prefix="drivelog-rank-") as folder:
+        path = Path(folder) / LAST_NAME
+        path.write_bytes(data)
+        return _resume(path, model, optimizer, config, classes, world_size=world.world_size)
+
+
 def _known(cls: type[_R], record: dict[str, Any]) -> _R:
     """``cls`` from the keys of ``record`` that are its fields (a log may hold more)."""
     names = {f.name for f in dataclasses.fields(cls)}
@@ -775,14 +949,18 @@ class _RunState:
     log: list[dict[str, Any]] = dataclasses.field(default_factory=list)
     best: dict[str, Any] = dataclasses.field(default_factory=dict)
     timings: list[dict[str, Any]] = dataclasses.field(default_factory=list)  # timings.json
+    world_size: int = 1  # processes the run trains on (kept in checkpoints only when > 1)
 
     def progress(self) -> dict[str, Any]:
-        return {
+        done = {
             "epoch": self.epoch,
             "epoch_step": self.epoch_step,
             "step": self.step,
             "examples": self.examples,
         }
+        if self.world_size > 1:
+            done["world_size"] = self.world_size
+        return done
 
 
 def _budget_spent(config: TrainConfig, step: int, deadline: float | None) -> str:
@@ -968,6 +1146,8 @@ def _resume(
     optimizer: torch.optim.Optimizer,
     config: TrainConfig,
     classes: list[str],
+    *,
+    world_size: int = 1,
 ) -> _RunState:
     if not last_path.is_file():
         raise TrainError(
@@ -993,9 +1173,16 @@ def _resume(
             f"{last_path}: the run's section-end classes differ from the dataset's now; the pair "
             f"shards changed, start a new run"
         )
+    p = checkpoint.progress
+    trained_on = int(p.get("world_size", 1))
+    if trained_on != world_size:
+        raise TrainError(
+            f"{last_path}: the run trains on {trained_on} process(es), this invocation has "
+            f"{world_size}; resume it with torchrun --nproc-per-node (x --nnodes) giving "
+            f"{trained_on} (1: plain drivelog train), or start a new run"
+        )
     model.load_state_dict(checkpoint.model_state)
     optimizer.load_state_dict(checkpoint.optimizer_state)
-    p = checkpoint.progress
     return _RunState(
         epoch=int(p.get("epoch", 0)),
         epoch_step=int(p.get("epoch_step", 0)),
@@ -1004,6 +1191,7 @@ def _resume(
         log=list(checkpoint.metrics),
         best=dict(checkpoint.best),
         timings=_earlier_timings(last_path.parent),
+        world_size=world_size,
     )
 
 
