@@ -48,7 +48,12 @@ from drivelog.label.consistency import (
     sequence_of,
 )
 from drivelog.label.heading import typical_throttle, window_frames
-from drivelog.label.overrides import apply_overrides, read_overrides
+from drivelog.label.overrides import (
+    AppliedOverrides,
+    OverridesFile,
+    apply_overrides,
+    read_overrides,
+)
 from drivelog.label.refine import EndClip, EndShift, clip_range, refine_boundary
 from drivelog.label.split import split_run_report
 from drivelog.label.splitter import Section, labels_from_sections, sections_from_labels
@@ -288,6 +293,36 @@ def _check_out_dir(out_dir: Path, drives: Sequence[Path]) -> None:
             )
 
 
+@dataclass
+class _Labelling:
+    """What labelling one dataset finds on the way: the courses' runs and configs, the figures
+    ``meta/info.json`` records, and the warnings and notes."""
+
+    runs: list[_Run]
+    courses: dict[str, list[_Run]]
+    configs: dict[str, LabelConfig]
+    warnings: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+    changes: dict[str, int] = field(
+        default_factory=lambda: dict.fromkeys(
+            ("smoothing", "merging", "min_length", "align", "refine_ends"), 0
+        )
+    )
+    full_locks: dict[str, float] = field(default_factory=dict)
+    throttle_refs: dict[str, float] = field(default_factory=dict)
+    applied: AppliedOverrides | None = None
+    inconsistencies: list[Inconsistency] = field(default_factory=list)
+    repairs: list[Repair] = field(default_factory=list)
+    sequences: dict[str, tuple[Direction, ...]] = field(default_factory=dict)
+    no_majority: list[str] = field(default_factory=list)
+    shifts: list[EndShift] = field(default_factory=list)
+    summaries: list[RefineSummary] = field(default_factory=list)
+
+    @property
+    def labelled(self) -> list[_Run]:
+        return [r for r in self.runs if r.status is not RunStatus.UNUSABLE]
+
+
 def label_drives(
     drive_logs: Sequence[Path],
     out_dir: Path,
@@ -312,8 +347,55 @@ def label_drives(
     paths = find_drive_logs(drive_logs)
     _check_out_dir(out_dir, paths)
     overrides = read_overrides(out_dir)  # hand corrections (`drivelog review`), kept on relabel
-    warnings: list[str] = []
-    notes: list[str] = []
+    runs = _read_runs(paths, progress)
+    courses: dict[str, list[_Run]] = {}
+    for run in sorted(runs, key=lambda r: r.key):
+        courses.setdefault(run.meta.course_id, []).append(run)
+    job = _Labelling(runs, courses, _course_configs(config, course_rules or {}, courses))
+    _split_runs(job, progress)
+    if overrides is not None:
+        _apply_overrides(job, overrides)
+    _check_courses(job)
+    if config.refine_ends:
+        _refine_ends(job, progress)
+    fps = _dataset_fps(job)
+    _check_labelled(job, config)
+    drives_table, sections_table, frames_table = _tables(courses, out_dir, config)
+    _write(
+        out_dir,
+        info=_dataset_info(job, config, out_dir, fps),
+        drives=drives_table,
+        sections=sections_table,
+        frames=frames_table,
+        progress=progress,
+        overrides=None if overrides is None else overrides.data,
+    )
+    written, layouts = _write_foxglove(job, progress) if foxglove else ([], [])
+    labelled = job.labelled
+    return LabelResult(
+        dataset=out_dir,
+        config=config,
+        runs=tuple(_run_label(r) for c in courses.values() for r in c),
+        course_sequences=job.sequences,
+        full_locks=job.full_locks,
+        warnings=tuple(job.warnings),
+        notes=tuple(job.notes),
+        inconsistencies=tuple(job.inconsistencies),
+        repairs=tuple(job.repairs),
+        shifts=tuple(job.shifts),
+        refine=tuple(job.summaries),
+        option_changes=job.changes,
+        n_sections=sum(len(r.sections) for r in labelled),
+        n_frames=sum(r.n_frames for r in labelled),
+        foxglove_files=tuple(written),
+        foxglove_layouts=tuple(layouts),
+        course_configs=job.configs,
+        no_majority=tuple(job.no_majority),
+    )
+
+
+def _read_runs(paths: Sequence[Path], progress: Progress) -> list[_Run]:
+    """Every drive log's steering; two drive logs of one run are a `LabelError`."""
     runs: list[_Run] = []
     with progress.task("read drive logs", total=len(paths)) as task:
         for path in paths:
@@ -327,134 +409,150 @@ def label_drives(
                 "datasets or give one another run id when ingesting it"
             )
         seen[run.key] = run.path
-    courses: dict[str, list[_Run]] = {}
-    for run in sorted(runs, key=lambda r: r.key):
-        courses.setdefault(run.meta.course_id, []).append(run)
-    configs = _course_configs(config, course_rules or {}, courses)
+    return runs
 
-    changes = {"smoothing": 0, "merging": 0, "min_length": 0, "align": 0, "refine_ends": 0}
-    full_locks: dict[str, float] = {}
-    throttle_refs: dict[str, float] = {}
-    with progress.task("split runs", total=len(runs)) as task:
-        for course_id, course_runs in courses.items():
-            course_config = configs[course_id]
+
+def _split_runs(job: _Labelling, progress: Progress) -> None:
+    """The per-run rule on every run, with its course's full lock and typical throttle."""
+    with progress.task("split runs", total=len(job.runs)) as task:
+        for course_id, course_runs in job.courses.items():
+            course_config = job.configs[course_id]
             lock, rescaled = _course_full_lock(
-                course_id, course_runs, course_config, warnings, notes
+                course_id, course_runs, course_config, job.warnings, job.notes
             )
             if rescaled and lock is not None:
-                full_locks[course_id] = lock
+                job.full_locks[course_id] = lock
             reference = None
             if course_config.rule is Rule.HEADING:
                 reference = typical_throttle(
                     [r.throttle for r in course_runs],
                     frames=window_frames(course_config.heading_window_s, course_runs[0].meta.fps),
                 )
-                throttle_refs[course_id] = reference
+                job.throttle_refs[course_id] = reference
             for run in course_runs:
-                _split(run, course_config, lock, reference, changes, warnings)
+                _split(run, course_config, lock, reference, job.changes, job.warnings)
                 task.advance()
-    applied = None
-    if overrides is not None:
-        keyed = {r.key: (r.n_frames, r.sections if r.labels is not None else None) for r in runs}
-        applied = apply_overrides(overrides, keyed)
-        for run in runs:
-            if run.key in applied.sections:
-                run.sections = applied.sections[run.key]
-                run.labels = labels_from_sections(run.sections, run.n_frames)
-                run.hand_labelled = True
-            if run.key in applied.excluded and run.status is RunStatus.OK:
-                run.status = RunStatus.EXCLUDED
-                run.reason = f"excluded by hand ({OVERRIDES_PATH}): {applied.excluded[run.key]}"
-        warnings.extend(applied.warnings)
 
-    inconsistencies: list[Inconsistency] = []
-    repairs: list[Repair] = []
-    sequences: dict[str, tuple[Direction, ...]] = {}
-    no_majority: list[str] = []
-    for course_id, course_runs in courses.items():
+
+def _apply_overrides(job: _Labelling, overrides: OverridesFile) -> None:
+    """The hand corrections of ``meta/overrides.json``: sections replaced, runs excluded."""
+    keyed = {r.key: (r.n_frames, r.sections if r.labels is not None else None) for r in job.runs}
+    applied = apply_overrides(overrides, keyed)
+    for run in job.runs:
+        if run.key in applied.sections:
+            run.sections = applied.sections[run.key]
+            run.labels = labels_from_sections(run.sections, run.n_frames)
+            run.hand_labelled = True
+        if run.key in applied.excluded and run.status is RunStatus.OK:
+            run.status = RunStatus.EXCLUDED
+            run.reason = f"excluded by hand ({OVERRIDES_PATH}): {applied.excluded[run.key]}"
+    job.warnings.extend(applied.warnings)
+    job.applied = applied
+
+
+def _check_courses(job: _Labelling) -> None:
+    """Every course's expected sequence (its runs' majority), the runs that disagree, and the
+    repairs of ``align``."""
+    for course_id, course_runs in job.courses.items():
         expected = _check_course(
             course_id,
             course_runs,
-            configs[course_id],
-            inconsistencies=inconsistencies,
-            repairs=repairs,
-            warnings=warnings,
+            job.configs[course_id],
+            inconsistencies=job.inconsistencies,
+            repairs=job.repairs,
+            warnings=job.warnings,
         )
         if expected is not None:
-            sequences[course_id] = expected
+            job.sequences[course_id] = expected
         elif any(r.status is RunStatus.INCONSISTENT for r in course_runs):
-            no_majority.append(course_id)
-    changes["align"] = len(repairs)
-    warnings.extend(i.describe() for i in inconsistencies)
+            job.no_majority.append(course_id)
+    job.changes["align"] = len(job.repairs)
+    job.warnings.extend(i.describe() for i in job.inconsistencies)
 
-    shifts: list[EndShift] = []
-    summaries: list[RefineSummary] = []
-    if config.refine_ends:
-        total = sum(
-            max(len(sequences.get(c, ())) - 1, 0)
-            for c, rs in courses.items()
-            if sum(r.status is RunStatus.OK for r in rs) >= 2
-        )
-        with progress.task("refine section ends", total=total) as task:
-            for course_id, course_runs in courses.items():
-                summary = _refine_course(
-                    course_id,
-                    course_runs,
-                    configs[course_id],
-                    shifts=shifts,
-                    warnings=warnings,
-                    task=task,
-                )
-                if summary is not None:
-                    summaries.append(summary)
-        changes["refine_ends"] = len(shifts)
 
-    fps_values = Counter(r.meta.fps for r in runs)
+def _refine_ends(job: _Labelling, progress: Progress) -> None:
+    """``refine_ends``: the section ends of every course with two ok runs or more, refined
+    against each other's steering."""
+    total = sum(
+        max(len(job.sequences.get(c, ())) - 1, 0)
+        for c, rs in job.courses.items()
+        if sum(r.status is RunStatus.OK for r in rs) >= 2
+    )
+    with progress.task("refine section ends", total=total) as task:
+        for course_id, course_runs in job.courses.items():
+            summary = _refine_course(
+                course_id,
+                course_runs,
+                job.configs[course_id],
+                shifts=job.shifts,
+                warnings=job.warnings,
+                task=task,
+            )
+            if summary is not None:
+                job.summaries.append(summary)
+    job.changes["refine_ends"] = len(job.shifts)
+
+
+def _dataset_fps(job: _Labelling) -> float:
+    """The frame rate the dataset records: the runs' most common one (a warning when they
+    differ)."""
+    fps_values = Counter(r.meta.fps for r in job.runs)
     fps = fps_values.most_common(1)[0][0]
     if len(fps_values) > 1:
-        warnings.append(
+        job.warnings.append(
             "drive logs differ in frame rate ("
             + ", ".join(f"{v:g} fps: {n} runs" for v, n in sorted(fps_values.items()))
             + f"); the dataset records {fps:g}"
         )
-    labelled = [r for r in runs if r.status is not RunStatus.UNUSABLE]
+    return fps
+
+
+def _check_labelled(job: _Labelling, config: LabelConfig) -> None:
+    """A `LabelError` when no run could be labelled; a warning when none is ok, a note for the
+    sections shorter than one section end."""
+    labelled = job.labelled
     if not labelled:
         raise LabelError(
-            "no run could be labelled: " + "; ".join(f"{r.name}: {r.reason}" for r in runs)
+            "no run could be labelled: " + "; ".join(f"{r.name}: {r.reason}" for r in job.runs)
         )
-    if not any(r.status is RunStatus.OK for r in runs):
-        warnings.append(
+    if not any(r.status is RunStatus.OK for r in job.runs):
+        job.warnings.append(
             "no run is ok, so `drivelog pairs` has nothing to pair; the dataset holds every "
             "labelled run's sections for `drivelog plot sections --dataset` and `drivelog plot "
             "course`"
         )
     short = sum(1 for r in labelled for s in r.sections if s.n_frames < config.end_frames)
     if short:
-        notes.append(
+        job.notes.append(
             f"{short} sections are shorter than one section end ({config.end_frames} frames); "
             "--min-section-frames absorbs them"
         )
 
-    result_runs = tuple(
-        RunLabel(
-            course_id=r.meta.course_id,
-            run_id=r.meta.run_id,
-            path=r.path,
-            status=r.status,
-            reason=r.reason,
-            sequence=sequence_of(r.sections),
-            n_frames=r.n_frames,
-            max_abs_norm=r.max_abs_norm,
-            peak_reached=r.peak_reached,
-        )
-        for c in courses.values()
-        for r in c
+
+def _run_label(run: _Run) -> RunLabel:
+    return RunLabel(
+        course_id=run.meta.course_id,
+        run_id=run.meta.run_id,
+        path=run.path,
+        status=run.status,
+        reason=run.reason,
+        sequence=sequence_of(run.sections),
+        n_frames=run.n_frames,
+        max_abs_norm=run.max_abs_norm,
+        peak_reached=run.peak_reached,
     )
-    info = {
+
+
+def _dataset_info(
+    job: _Labelling, config: LabelConfig, out_dir: Path, fps: float
+) -> dict[str, Any]:
+    """``meta/info.json`` (the module docstring lists its keys)."""
+    runs, courses, labelled = job.runs, job.courses, job.labelled
+    return {
         "created_by": "drivelog label",
         "fps": fps,
         "label": config.to_dict(),
-        "course_label": {course_id: configs[course_id].to_dict() for course_id in courses},
+        "course_label": {course_id: job.configs[course_id].to_dict() for course_id in courses},
         "drives": [
             {
                 "course_id": r.meta.course_id,
@@ -470,19 +568,19 @@ def label_drives(
             course_id: _course_info(
                 course_id,
                 course_runs,
-                sequences,
-                full_locks,
-                summaries,
-                throttle_refs=throttle_refs,
-                no_majority=course_id in no_majority,
+                job.sequences,
+                job.full_locks,
+                job.summaries,
+                throttle_refs=job.throttle_refs,
+                no_majority=course_id in job.no_majority,
             )
             for course_id, course_runs in courses.items()
         },
-        "option_changes": changes,
-        "repairs": [r.to_dict() for r in repairs],
-        "end_shifts": [s.to_dict() for s in shifts],
-        "overrides": None if applied is None else applied.info,
-        "warnings": warnings,
+        "option_changes": job.changes,
+        "repairs": [r.to_dict() for r in job.repairs],
+        "end_shifts": [s.to_dict() for s in job.shifts],
+        "overrides": None if job.applied is None else job.applied.info,
+        "warnings": job.warnings,
         "summary": {
             "courses": len(courses),
             "runs": len(runs),
@@ -491,58 +589,30 @@ def label_drives(
             "frames": sum(r.n_frames for r in labelled),
         },
     }
-    drives_table, sections_table, frames_table = _tables(courses, out_dir, config)
-    _write(
-        out_dir,
-        info=info,
-        drives=drives_table,
-        sections=sections_table,
-        frames=frames_table,
-        progress=progress,
-        overrides=None if overrides is None else overrides.data,
-    )
-    written: list[Path] = []
-    layouts: list[Path] = []
-    if foxglove:
-        from drivelog.label.foxglove import write_label_mcap
 
-        steered = [(run, run.calibrated) for run in labelled if run.calibrated is not None]
-        with progress.task("write Foxglove label files", total=len(steered)) as task:
-            for run, calibrated in steered:
-                target = labels_path(run.path)
-                write_label_mcap(
-                    target,
-                    course_id=run.meta.course_id,
-                    run_id=run.meta.run_id,
-                    status=run.status,
-                    log_time_ns=run.log_time_ns,
-                    steering_norm=calibrated,
-                    sections=run.sections,
-                    config=configs[run.meta.course_id],
-                )
-                written.append(target)
-                task.advance()
-        layouts = _write_layouts([run for run, _ in steered])
-    return LabelResult(
-        dataset=out_dir,
-        config=config,
-        runs=result_runs,
-        course_sequences=sequences,
-        full_locks=full_locks,
-        warnings=tuple(warnings),
-        notes=tuple(notes),
-        inconsistencies=tuple(inconsistencies),
-        repairs=tuple(repairs),
-        shifts=tuple(shifts),
-        refine=tuple(summaries),
-        option_changes=changes,
-        n_sections=sum(len(r.sections) for r in labelled),
-        n_frames=sum(r.n_frames for r in labelled),
-        foxglove_files=tuple(written),
-        foxglove_layouts=tuple(layouts),
-        course_configs=configs,
-        no_majority=tuple(no_majority),
-    )
+
+def _write_foxglove(job: _Labelling, progress: Progress) -> tuple[list[Path], list[Path]]:
+    """``RUN.labels.mcap`` beside every labelled drive log, and the Foxglove layouts."""
+    from drivelog.label.foxglove import write_label_mcap
+
+    written: list[Path] = []
+    steered = [(run, run.calibrated) for run in job.labelled if run.calibrated is not None]
+    with progress.task("write Foxglove label files", total=len(steered)) as task:
+        for run, calibrated in steered:
+            target = labels_path(run.path)
+            write_label_mcap(
+                target,
+                course_id=run.meta.course_id,
+                run_id=run.meta.run_id,
+                status=run.status,
+                log_time_ns=run.log_time_ns,
+                steering_norm=calibrated,
+                sections=run.sections,
+                config=job.configs[run.meta.course_id],
+            )
+            written.append(target)
+            task.advance()
+    return written, _write_layouts([run for run, _ in steered])
 
 
 def _course_configs(
