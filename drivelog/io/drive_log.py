@@ -3,10 +3,8 @@
 from __future__ import annotations
 
 import dataclasses
-import functools
 import json
 import struct
-import zlib
 from dataclasses import dataclass
 from math import isfinite
 from pathlib import Path
@@ -42,6 +40,10 @@ from drivelog.contracts.drive_log import (
 from drivelog.errors import ContractError, DriveLogError
 from drivelog.io.atomic import is_partial, partial_path
 from drivelog.io.mcap_stream import StockWriter
+from drivelog.io.protobuf_wire import (
+    compressed_image_head,
+    image_trailer,
+)
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Iterator, Sequence
@@ -63,55 +65,6 @@ def _compression(name: str) -> str:
 def _timestamp(message: Any, time_ns: int) -> None:
     message.timestamp.seconds = time_ns // 1_000_000_000
     message.timestamp.nanos = time_ns % 1_000_000_000
-
-
-def _varint(value: int) -> bytes:
-    out = bytearray()
-    while value > 0x7F:
-        out.append((value & 0x7F) | 0x80)
-        value >>= 7
-    out.append(value)
-    return bytes(out)
-
-
-@functools.lru_cache(maxsize=64)
-def _image_trailer(image_format: str, frame_id: str) -> bytes:
-    fmt = image_format.encode()
-    frame = frame_id.encode()
-    return (b"\x1a" + _varint(len(fmt)) + fmt if fmt else b"") + (
-        b"\x22" + _varint(len(frame)) + frame if frame else b""
-    )
-
-
-@functools.lru_cache(maxsize=4)
-def _stamp_seconds(seconds: int) -> bytes:
-    return b"\x08" + _varint(seconds) if seconds else b""
-
-
-def _compressed_image_head(time_ns: int, size: int) -> bytes:
-    """A serialised ``foxglove.CompressedImage`` up to its data: the timestamp field and the
-    data field's tag and length."""
-    seconds, nanos = divmod(time_ns, 1_000_000_000)
-    stamp = _stamp_seconds(seconds) + (b"\x10" + _varint(nanos) if nanos else b"")
-    head = b"\x0a" + _varint(len(stamp)) + stamp
-    return head + b"\x12" + _varint(size) if size else head
-
-
-def compressed_image_bytes(
-    time_ns: int, frame_id: str, data: bytes | memoryview, image_format: str
-) -> bytes:
-    """A serialised ``foxglove.CompressedImage``, byte for byte what protobuf's
-    ``SerializeToString`` gives (fields in number order, proto3 defaults omitted; a test checks
-    it). `DriveLogWriter` writes the same bytes in three parts (head, data, trailer), so the
-    payload is copied once, straight into the chunk: a protobuf message copies it in and again
-    out, which cost a third of ingest's time on 60 kB JPEGs."""
-    return b"".join(
-        (
-            _compressed_image_head(time_ns, len(data)),
-            data,
-            _image_trailer(image_format, frame_id),
-        )
-    )
 
 
 def control_json_bytes(
@@ -301,9 +254,9 @@ class DriveLogWriter:
             t = image.capture_time_ns
             data = image.data
             parts = (
-                _compressed_image_head(t, len(data)),
+                compressed_image_head(t, len(data)),
                 data,
-                _image_trailer(image.format, frame_id),
+                image_trailer(image.format, frame_id),
             )
             add(channel, t, t, index, parts)
         held_ns = log_time_ns if control_time_ns is None else control_time_ns
@@ -394,32 +347,23 @@ def control_table_bytes(rows: Sequence[tuple[int, int, float, float, float, int]
     return out.getvalue()
 
 
-_ATTACHMENT_HEAD: Final = struct.Struct("<BQQQ")  # opcode, length, log time, create time
-
-
 def read_attachment(stream: IO[bytes], index: Any) -> bytes:
     """The data of the attachment an ``AttachmentIndex`` points at: one read of its record,
     its CRC checked where written. `DriveLogError` if the record is not what the index says."""
+    from drivelog.io.mcap_records import RecordError, parse_attachment
+
     stream.seek(int(index.offset))
     record = stream.read(int(index.length))
-    what = f"the attachment {index.name!r} at byte {index.offset}"
     try:
-        opcode, length, _log, _create = _ATTACHMENT_HEAD.unpack_from(record, 0)
-        if opcode != 0x09 or length + 9 != len(record):
-            raise DriveLogError(f"{what} is not where the summary says")
-        at = _ATTACHMENT_HEAD.size
-        for _text in range(2):  # name, media type
-            (n,) = struct.unpack_from("<I", record, at)
-            at += 4 + n
-        (size,) = struct.unpack_from("<Q", record, at)
-        at += 8
-        data = record[at : at + size]
-        (crc,) = struct.unpack_from("<I", record, at + size)
-    except struct.error as err:
-        raise DriveLogError(f"{what} is cut short ({err})") from err
-    if len(data) != size or (crc != 0 and zlib.crc32(record[9 : at + size]) != crc):
-        raise DriveLogError(f"{what} fails its CRC (its bytes changed since it was written)")
-    return data
+        attachment = parse_attachment(record)
+    except RecordError as err:
+        raise DriveLogError(f"the attachment {index.name!r} at byte {index.offset}: {err}") from err
+    if attachment.name != index.name:
+        raise DriveLogError(
+            f"the attachment at byte {index.offset} is {attachment.name!r}, the summary says "
+            f"{index.name!r}"
+        )
+    return attachment.data
 
 
 def control_table_index(summary: Any) -> Any | None:

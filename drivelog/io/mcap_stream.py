@@ -17,13 +17,32 @@ each chunk's message index records with the messages the chunk holds (`drivelog 
 
 from __future__ import annotations
 
-import struct
 import zlib
-from typing import IO, TYPE_CHECKING, Any, Final
+from typing import IO, TYPE_CHECKING, Any
 
 from mcap.exceptions import McapError
 
 from drivelog.errors import DriveLogFileError
+from drivelog.io.mcap_records import (
+    CHUNK_HEAD,
+    DATA_END,
+    FOOTER,
+    MAGIC,
+    MESSAGE_HEAD,
+    MESSAGE_HEAD_BYTES,
+    OP_CHUNK,
+    OP_DATA_END,
+    OP_FOOTER,
+    OP_MESSAGE,
+    RECORD_HEAD,
+    RecordError,
+    decompress,
+    message_head,
+    message_index_entries,
+    parse_chunk_body,
+    records_crc,
+    walk,
+)
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Collection, Iterator
@@ -79,23 +98,23 @@ def _damage(index: Any, what: str) -> DamageError:
 def check_summary(stream: IO[bytes], size: int) -> DamageError | None:
     """Whether the summary section and footer pass the footer's CRC (None: they do, or the file
     carries no summary CRC). The footer is the 29-byte record before the closing magic."""
-    footer_at = size - len(_MAGIC) - _FOOTER.size
-    if footer_at < len(_MAGIC):
+    footer_at = size - len(MAGIC) - FOOTER.size
+    if footer_at < len(MAGIC):
         return DamageError(0, size, "the file is too short to hold an MCAP footer", None, None)
     stream.seek(footer_at)
-    tail = stream.read(_FOOTER.size + len(_MAGIC))
+    tail = stream.read(FOOTER.size + len(MAGIC))
     problem = None
-    if len(tail) < _FOOTER.size + len(_MAGIC) or tail[_FOOTER.size :] != _MAGIC:
+    if len(tail) < FOOTER.size + len(MAGIC) or tail[FOOTER.size :] != MAGIC:
         problem = "the footer or the closing magic bytes are damaged"
     else:
-        opcode, length, summary_start, _offsets, crc = _FOOTER.unpack_from(tail, 0)
+        opcode, length, summary_start, _offsets, crc = FOOTER.unpack_from(tail, 0)
         start = summary_start or footer_at
-        if opcode != _OP_FOOTER or length != 20 or start > footer_at:
+        if opcode != OP_FOOTER or length != 20 or start > footer_at:
             problem = "the footer record is damaged"
         elif crc != 0:
             stream.seek(start)
             covered = stream.read(footer_at - start)
-            if zlib.crc32(tail[: _FOOTER.size - 4], zlib.crc32(covered)) != crc:
+            if zlib.crc32(tail[: FOOTER.size - 4], zlib.crc32(covered)) != crc:
                 return DamageError(
                     start, size, "the summary section (the file's index) fails its CRC", None, None
                 )
@@ -118,17 +137,17 @@ def check_data_section(stream: IO[bytes], size: int) -> DamageError | None:
     carries none: drivelog's writer, like the mcap library's, writes 0). The CRC covers every
     byte from the file's start to the data end record, so this reads the whole data section
     once, where the CRC is present. Call after `check_summary` passed."""
-    footer_at = size - len(_MAGIC) - _FOOTER.size
+    footer_at = size - len(MAGIC) - FOOTER.size
     stream.seek(footer_at)
-    _op, _length, summary_start, _offsets, _crc = _FOOTER.unpack(stream.read(_FOOTER.size))
-    data_end = (summary_start or footer_at) - _DATA_END.size
-    if data_end < len(_MAGIC):
+    _op, _length, summary_start, _offsets, _crc = FOOTER.unpack(stream.read(FOOTER.size))
+    data_end = (summary_start or footer_at) - DATA_END.size
+    if data_end < len(MAGIC):
         return DamageError(0, size, "the data end record is missing", None, None)
     stream.seek(data_end)
-    opcode, length, crc = _DATA_END.unpack(stream.read(_DATA_END.size))
-    if opcode != _OP_DATA_END or length != 4:
+    opcode, length, crc = DATA_END.unpack(stream.read(DATA_END.size))
+    if opcode != OP_DATA_END or length != 4:
         return DamageError(
-            data_end, data_end + _DATA_END.size, "the data end record is damaged", None, None
+            data_end, data_end + DATA_END.size, "the data end record is damaged", None, None
         )
     if crc == 0:
         return None
@@ -208,26 +227,18 @@ def iter_chunked(
             on_damage(damage)
             continue
         view = memoryview(data)
-        unpack = _MESSAGE_HEAD.unpack_from
-        unpack_head = _RECORD_HEAD.unpack_from
-        n = len(data)
-        at = 0
-        while at < n:
-            if at + 9 > n:
-                raise _chunk_error(index, "a record header runs past the chunk's end")
-            if data[at] == _OP_MESSAGE:
-                if at + _MESSAGE_HEAD_BYTES > n:
-                    raise _chunk_error(index, "a message record runs past the chunk's end")
-                _op, length, channel_id, sequence, log_time, publish_time = unpack(data, at)
-                end = at + 9 + length
-                if length < 22 or end > n:
-                    raise _chunk_error(index, "a message record runs past the chunk's end")
+        unpack = MESSAGE_HEAD.unpack_from
+        try:
+            for opcode, at, end in walk(data):
+                if opcode != OP_MESSAGE:
+                    continue
+                _op, _n, channel_id, sequence, log_time, publish_time = unpack(data, at)
                 if (
                     (wanted is None or channel_id in wanted)
                     and (start_ns is None or log_time >= start_ns)
                     and (stop_ns is None or log_time < stop_ns)
                 ):
-                    payload = view[at + _MESSAGE_HEAD_BYTES : end]
+                    payload = view[at + MESSAGE_HEAD_BYTES : end]
                     yield (
                         channels[channel_id],
                         Message(
@@ -238,12 +249,8 @@ def iter_chunked(
                             sequence=sequence,
                         ),
                     )
-            else:
-                _op, length = unpack_head(data, at)
-                end = at + 9 + length
-                if end > n:
-                    raise _chunk_error(index, "a record runs past the chunk's end")
-            at = end
+        except RecordError as err:
+            raise _chunk_error(index, f"{err} of the chunk") from err
 
 
 def _chunk_error(index: Any, what: str) -> DamageError:
@@ -254,30 +261,15 @@ def _walk(data: bytes | memoryview, index: Any) -> dict[int, list[int]]:
     """Every record of a chunk's data, by length: channel -> [log time, offset, ...] of its
     messages (a message index's entries). `DamageError` where a record runs past the end."""
     found: dict[int, list[int]] = {}
-    n = len(data)
-    at = 0
-    unpack = _MESSAGE_HEAD.unpack_from
-    unpack_head = _RECORD_HEAD.unpack_from
-    while at < n:
-        if at + 9 > n:
-            raise _chunk_error(index, "a record header runs past the chunk's end")
-        if data[at] == _OP_MESSAGE:
-            if at + _MESSAGE_HEAD_BYTES > n:
-                raise _chunk_error(index, "a message record runs past the chunk's end")
-            _op, length, channel_id, _seq, log_time, _pub = unpack(data, at)
-            if length < 22:
-                raise _chunk_error(index, "a message record is shorter than its header")
-            entries = found.get(channel_id)
-            if entries is None:
-                found[channel_id] = [log_time, at]
-            else:
+    try:
+        for opcode, at, _end in walk(data):
+            if opcode == OP_MESSAGE:
+                channel_id, _seq, log_time, _pub = message_head(data, at)
+                entries = found.setdefault(channel_id, [])
                 entries.append(log_time)
                 entries.append(at)
-        else:
-            _op, length = unpack_head(data, at)
-        at += 9 + length
-        if at > n:
-            raise _chunk_error(index, "a record runs past the chunk's end")
+    except RecordError as err:
+        raise _chunk_error(index, f"{err} of the chunk") from err
     return found
 
 
@@ -300,20 +292,14 @@ def check_message_indexes(stream: IO[bytes], index: Any, data: bytes | memoryvie
     if len(raw) < index.message_index_length:
         raise bad("the file ends inside the chunk's message indexes")
     listed: dict[int, list[int]] = {}
-    at = 0
-    while at < len(raw):
-        if at + 15 > len(raw):
-            raise bad("a message index record runs past its end")
-        opcode, length, channel_id, entries_length = struct.unpack_from("<BQHI", raw, at)
-        if opcode != _OP_MESSAGE_INDEX or length != 6 + entries_length or entries_length % 16:
-            raise bad("a message index record is damaged")
-        if at + 9 + length > len(raw):
-            raise bad("a message index record runs past its end")
-        if index.message_index_offsets.get(channel_id) != start + at:
-            raise bad(f"channel {channel_id}'s message index is not where the chunk index says")
-        count = entries_length // 8
-        listed[channel_id] = list(struct.unpack_from(f"<{count}Q", raw, at + 15))
-        at += 9 + length
+    try:
+        for _opcode, at, end_at in walk(raw):
+            channel_id, entries = message_index_entries(raw, at, end_at)
+            if index.message_index_offsets.get(channel_id) != start + at:
+                raise bad(f"channel {channel_id}'s message index is not where the chunk index says")
+            listed[channel_id] = list(entries)
+    except RecordError as err:
+        raise bad(str(err).replace("the end", "its end")) from err
     if listed != found:
         raise bad("the message indexes do not list the chunk's messages")
 
@@ -332,15 +318,13 @@ def _read_chunk(
     stream: IO[bytes], index: Any, *, validate_crc: bool
 ) -> tuple[bytes | memoryview, int]:
     """`read_chunk_records` and the chunk's CRC field (0: written without one)."""
-    from mcap.exceptions import UnsupportedCompressionError
-
     stream.seek(index.chunk_start_offset)
     record = stream.read(index.chunk_length)
     if len(record) < index.chunk_length:
         raise _damage(index, "the file ends inside this chunk (truncated)")
-    if len(record) < _CHUNK_HEAD.size + 4 or record[0] != _OP_CHUNK:
+    if len(record) < CHUNK_HEAD.size + 4 or record[0] != OP_CHUNK:
         raise _chunk_error(index, "no chunk record at its index's offset")
-    _op, length, start, end, size, crc = _CHUNK_HEAD.unpack_from(record, 0)
+    _op, length, start, end, size, crc = CHUNK_HEAD.unpack_from(record, 0)
     if (
         length + 9 != index.chunk_length
         or start != index.message_start_time
@@ -348,58 +332,15 @@ def _read_chunk(
         or size != index.uncompressed_size
     ):
         raise _chunk_error(index, "its record header disagrees with its chunk index")
-    at = _CHUNK_HEAD.size
-    (name_length,) = struct.unpack_from("<I", record, at)
-    at += 4
-    if at + name_length + 8 > len(record):
-        raise _chunk_error(index, "its compression name runs past its end")
+    body = memoryview(record)[RECORD_HEAD.size :]
     try:
-        compression = str(record[at : at + name_length], "utf-8")
-    except UnicodeDecodeError as err:
-        raise _chunk_error(index, "its compression name is not UTF-8") from err
-    at += name_length
-    (data_length,) = struct.unpack_from("<Q", record, at)
-    at += 8
-    if at + data_length > len(record):
-        raise _chunk_error(index, "its data runs past its end")
-    data: bytes | memoryview = memoryview(record)[at : at + data_length]
-    if compression == "":
-        pass
-    elif compression == "zstd":
-        import zstandard
-
-        try:
-            data = zstandard.decompress(data, max_output_size=size)
-        except zstandard.ZstdError as err:
-            raise _chunk_error(index, f"zstd: {err}") from err
-    elif compression == "lz4":
-        import lz4.frame  # type: ignore[import-untyped]
-
-        try:
-            data = lz4.frame.decompress(data)
-        except RuntimeError as err:
-            raise _chunk_error(index, f"lz4: {err}") from err
-    else:
-        raise UnsupportedCompressionError(compression)
-    if len(data) != size:
-        raise _chunk_error(index, f"{len(data)} bytes decompressed, {size} expected")
-    if validate_crc and crc != 0 and zlib.crc32(data) != crc:
+        chunk = parse_chunk_body(body)
+        data = decompress(chunk.compression, body[chunk.data_start : chunk.data_end], size)
+    except RecordError as err:
+        raise _chunk_error(index, str(err)) from err
+    if validate_crc and crc != 0 and records_crc(data) != crc:
         raise _damage(index, "the chunk fails its CRC (its bytes changed since it was written)")
     return data, crc
-
-
-_MESSAGE_HEAD: Final = struct.Struct("<BQHIQQ")  # opcode, length, channel, sequence, log, publish
-_MESSAGE_HEAD_BYTES: Final = _MESSAGE_HEAD.size  # 31
-_RECORD_HEAD: Final = struct.Struct("<BQ")  # opcode, length
-_CHUNK_HEAD: Final = struct.Struct("<BQQQQI")  # opcode, length, start, end, size, crc
-_OP_MESSAGE: Final = 0x05
-_OP_CHUNK: Final = 0x06
-_OP_MESSAGE_INDEX: Final = 0x07
-_OP_FOOTER: Final = 0x02
-_OP_DATA_END: Final = 0x0F
-_DATA_END: Final = struct.Struct("<BQI")  # opcode, length, data section crc
-_FOOTER: Final = struct.Struct("<BQQQI")  # opcode, length, summary start, offsets start, crc
-_MAGIC: Final = b"\x89MCAP0\r\n"
 
 
 class StockWriter:

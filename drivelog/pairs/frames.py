@@ -285,8 +285,8 @@ def read_unit_frames(unit: FrameUnit) -> np.ndarray:
     from mcap.exceptions import McapError
 
     from drivelog.contracts.drive_log import image_topic
-    from drivelog.ingest.protobuf_wire import WireFormatError, read_compressed_image
     from drivelog.io.drive_log import DriveLogReader
+    from drivelog.io.protobuf_wire import WireFormatError, read_compressed_image
 
     path = Path(unit.drive_path)
     start, stop = unit.start_frame, unit.stop_frame

@@ -17,10 +17,10 @@ from drivelog.ingest.frames import (
     normalise_format,
     raw_to_bgr,
 )
-from drivelog.ingest.protobuf_wire import WireFormatError, read_compressed_image
 from drivelog.ingest.ros_messages import MessageLayoutError, read_raw_image
 from drivelog.ingest.ros_messages import read_compressed_image as read_ros_compressed
 from drivelog.ingest.source import ImageSample, RawPixels
+from drivelog.io.protobuf_wire import WireFormatError, read_compressed_image
 from tests.ingest.recordings import jpeg
 
 

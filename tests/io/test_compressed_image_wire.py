@@ -9,7 +9,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from drivelog.contracts.drive_log import Control
-from drivelog.io.drive_log import compressed_image_bytes, control_json_bytes
+from drivelog.io.drive_log import control_json_bytes
+from drivelog.io.protobuf_wire import compressed_image_bytes
 
 
 @given(

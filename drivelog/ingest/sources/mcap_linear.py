@@ -7,56 +7,48 @@ itself and salvages the complete messages at the front of a cut chunk (uncompres
 lz4; decompressing what is there). It yields Schema, Channel and Message records and sets
 `LinearReader.error` to why it stopped (None at a clean end). A complete chunk that fails its
 CRC is skipped (listed in `LinearReader.skipped`) and the read goes on with the next record.
+
+The records are walked, and chunks decompressed, by `drivelog.io.mcap_records`, the same code
+the chunk reader (`drivelog.io.mcap_stream`) uses on an intact file.
 """
 
 from __future__ import annotations
 
-import struct
-import zlib
 from io import BytesIO
-from typing import IO, TYPE_CHECKING, Any, Final
+from typing import IO, TYPE_CHECKING, Any
+
+from drivelog.io.mcap_records import (
+    MAGIC,
+    MESSAGE_HEAD_BYTES,
+    OP_CHANNEL,
+    OP_CHUNK,
+    OP_DATA_END,
+    OP_FOOTER,
+    OP_MESSAGE,
+    OP_SCHEMA,
+    RECORD_HEAD,
+    RecordError,
+    decompress,
+    message_head,
+    parse_chunk_body,
+    records_crc,
+    walk,
+)
 
 if TYPE_CHECKING:
     from collections.abc import Iterator
 
-MAGIC: Final = b"\x89MCAP0\r\n"
-_HEADER: Final = struct.Struct("<BQ")  # opcode, record length
-_CHUNK_FIXED: Final = struct.Struct("<QQQII")  # start, end, uncompressed size, crc, name length
-OP_SCHEMA: Final = 0x03
-OP_CHANNEL: Final = 0x04
-OP_MESSAGE: Final = 0x05
-OP_CHUNK: Final = 0x06
-OP_FOOTER: Final = 0x02
-OP_DATA_END: Final = 0x0F
+__all__ = ["MAGIC", "LinearReader"]
 
 
 def _read_errors() -> tuple[type[BaseException], ...]:
+    import struct
+
     from mcap.exceptions import McapError
 
     errors: list[type[BaseException]] = [ValueError, struct.error, EOFError, RuntimeError]
     errors.append(McapError)
-    try:
-        import zstandard
-
-        errors.append(zstandard.ZstdError)
-    except ImportError:  # pragma: no cover - mcap installs it
-        pass
     return tuple(errors)
-
-
-def _decompress(compression: str, data: bytes) -> bytes:
-    """As much of a chunk's records as ``data`` holds (it may be cut short)."""
-    if compression == "":
-        return data
-    if compression == "zstd":
-        import zstandard
-
-        return bytes(zstandard.ZstdDecompressor().decompressobj().decompress(data))
-    if compression == "lz4":
-        import lz4.frame  # type: ignore[import-untyped]
-
-        return bytes(lz4.frame.LZ4FrameDecompressor().decompress(data))
-    raise ValueError(f"unknown chunk compression {compression!r}")
 
 
 class LinearReader:
@@ -69,59 +61,62 @@ class LinearReader:
         self.skipped: list[Any] = []  # `DamageError` of each complete chunk failing its CRC
         self._at = 0  # where the record being read starts
 
-    def _record(self, opcode: int, body: bytes) -> Any:
+    def _record(self, opcode: int, data: bytes | memoryview, at: int, end: int) -> Any:
+        """The Schema, Channel or Message record ``data[at:end]`` (found by `walk`)."""
         from mcap.data_stream import ReadDataStream
         from mcap.records import Channel, Message, Schema
 
-        stream = ReadDataStream(BytesIO(body))
         if opcode == OP_MESSAGE:
-            return Message.read(stream, len(body))
-        if opcode == OP_CHANNEL:
-            return Channel.read(stream)
-        return Schema.read(stream)
+            channel_id, sequence, log_time, publish_time = message_head(data, at)
+            return Message(
+                channel_id=channel_id,
+                log_time=log_time,
+                data=bytes(data[at + MESSAGE_HEAD_BYTES : end]),
+                publish_time=publish_time,
+                sequence=sequence,
+            )
+        stream = ReadDataStream(BytesIO(bytes(data[at + RECORD_HEAD.size : end])))
+        return Channel.read(stream) if opcode == OP_CHANNEL else Schema.read(stream)
 
-    def _records_in(self, data: bytes) -> Iterator[Any]:
+    def _records_in(self, data: bytes | memoryview) -> Iterator[Any]:
         """Records inside a chunk's (maybe partial) data; stops at the first incomplete one."""
-        view = memoryview(data)
-        at = 0
-        while at + _HEADER.size <= len(data):
-            opcode, length = _HEADER.unpack_from(data, at)
-            start = at + _HEADER.size
-            if start + length > len(data):
-                self.error = self.error or "the file ends inside a chunk"
-                return
-            if opcode in (OP_MESSAGE, OP_CHANNEL, OP_SCHEMA):
-                yield self._record(opcode, bytes(view[start : start + length]))
-            at = start + length
-        if at != len(data):
+        try:
+            for opcode, at, end in walk(data):
+                if opcode in (OP_MESSAGE, OP_CHANNEL, OP_SCHEMA):
+                    yield self._record(opcode, data, at, end)
+        except RecordError:
             self.error = self.error or "the file ends inside a chunk"
 
     def _chunk(self, body: bytes, complete: bool) -> Iterator[Any]:
-        fixed = _CHUNK_FIXED.size
-        if len(body) < fixed:
+        try:
+            chunk = parse_chunk_body(body, partial=True)  # a damaged data length: what is there
+        except RecordError:
             self.error = "the file ends inside a chunk header"
             return
-        start_ns, end_ns, size, crc, name_length = _CHUNK_FIXED.unpack_from(body, 0)
-        name_end = fixed + name_length
-        if name_end + 8 > len(body):
-            self.error = "the file ends inside a chunk header"
-            return
-        compression = body[fixed:name_end].decode("utf-8")
-        (data_length,) = struct.unpack_from("<Q", body, name_end)
-        data = body[name_end + 8 : name_end + 8 + data_length]
         if not complete:
             self.error = "the file ends inside a chunk"
-        records = _decompress(compression, data)
-        if complete and crc != 0 and (len(records) != size or zlib.crc32(records) != crc):
+        data = body[chunk.data_start : chunk.data_end]
+        size = chunk.uncompressed_size
+        try:
+            records = decompress(chunk.compression, data, size, partial=not complete)
+        except RecordError:
+            if not complete or chunk.crc == 0:
+                raise
+            records = b""  # a complete chunk that does not decompress fails its CRC below
+        if (
+            complete
+            and chunk.crc != 0
+            and (len(records) != size or records_crc(records) != chunk.crc)
+        ):
             from drivelog.io.mcap_stream import DamageError
 
             self.skipped.append(
                 DamageError(
                     self._at,
-                    self._at + _HEADER.size + len(body),
+                    self._at + RECORD_HEAD.size + len(body),
                     "the chunk fails its CRC (its bytes changed since it was written)",
-                    start_ns,
-                    end_ns,
+                    chunk.start_ns,
+                    chunk.end_ns,
                 )
             )
             return
@@ -136,11 +131,11 @@ class LinearReader:
             return
         while True:
             self._at = self._stream.tell()
-            head = read(_HEADER.size)
-            if len(head) < _HEADER.size:
+            head = read(RECORD_HEAD.size)
+            if len(head) < RECORD_HEAD.size:
                 self.error = "the file ends mid-record" if head else "the file has no footer"
                 return
-            opcode, length = _HEADER.unpack(head)
+            opcode, length = RECORD_HEAD.unpack(head)
             # a damaged length must not ask for more than the file holds
             body = read(min(length, max(self._size - self._stream.tell(), 0)))
             complete = len(body) == length
@@ -150,7 +145,7 @@ class LinearReader:
                 elif not complete:
                     self.error = "the file ends mid-record"
                 elif opcode in (OP_MESSAGE, OP_CHANNEL, OP_SCHEMA):
-                    yield self._record(opcode, body)
+                    yield self._record(opcode, head + body, 0, len(head) + len(body))
                 elif opcode in (OP_FOOTER, OP_DATA_END):
                     return  # the summary follows: a reader with a summary was used already
             except _read_errors() as err:
