@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import contextlib
 import os
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -623,26 +622,21 @@ def ingest_sources(
                 results[k] = SourceFailure(path, " ".join(str(err).split()))
                 progress.log(f"error: {results[k].message}")
     else:
-        import multiprocessing
+        from drivelog.process_pool import run_pool
 
-        context = multiprocessing.get_context("spawn")
-        with (
-            progress.task("ingest sources", total=len(todo)) as bar,
-            ProcessPoolExecutor(max_workers=min(jobs, len(todo)), mp_context=context) as pool,
-        ):
-            futures = {
-                pool.submit(_job, paths[k], Path(out_dir), config, overwrite): k for k in todo
-            }
-            for future in as_completed(futures):
-                k = futures[future]
-                results[k] = future.result()
-                item = results[k]
+        with progress.task("ingest sources", total=len(todo)) as bar:
+
+            def taken(i: int, item: Any) -> None:
+                results[todo[i]] = item
                 if isinstance(item, SourceFailure):
                     progress.log(f"error: {item.message}")
                 else:
                     frames = sum(o.frames for o in item.outputs)
-                    progress.log(f"{paths[k]}: {frames} frames")
+                    progress.log(f"{paths[todo[i]]}: {frames} frames")
                 bar.advance()
+
+            calls = [(paths[k], Path(out_dir), config, overwrite) for k in todo]
+            run_pool(_job, calls, jobs=min(jobs, len(todo)), on_result=taken)
     ordered = [results[k] for k in range(len(paths))]
     return IngestResult(
         sources=tuple(r for r in ordered if isinstance(r, SourceOutcome)),
