@@ -15,10 +15,12 @@ import html
 import math
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
+from urllib.parse import quote
 
 from drivelog import __version__
 from drivelog.io.atomic import atomic_open, write_json_atomic
 from drivelog.pipeline.stages import DATASET_DIR, EVAL_DIR, StageContext
+from drivelog.review.server import DEFAULT_HOST, DEFAULT_PORT
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -26,26 +28,49 @@ if TYPE_CHECKING:
 REPORT_DIR = "report"
 REPORT_HTML = "report.html"
 REPORT_JSON = "report.json"
+MIN_SCALE = 0.75  # no figure is shown smaller than this (its text would be past reading)
+REVIEW_ADDRESS = f"http://{DEFAULT_HOST}:{DEFAULT_PORT}/"  # `drivelog review` with no options
 
 _CSS = """
 body { font-family: -apple-system, 'Segoe UI', Roboto, sans-serif; margin: 2em auto;
-       max-width: 1200px; color: #222; line-height: 1.45; padding: 0 1em; }
+       max-width: 1240px; color: #222; line-height: 1.45; padding: 0 1em; }
 h1 { margin-bottom: 0.2em; } h2 { border-bottom: 1px solid #ddd; padding-bottom: 0.2em;
        margin-top: 1.8em; }
 table { border-collapse: collapse; margin: 0.8em 0; font-size: 0.92em; }
 th, td { border: 1px solid #ccc; padding: 0.3em 0.6em; text-align: right; }
 th { background: #f3f3f3; } td:first-child, th:first-child { text-align: left; }
 td.pass { background: #e3f4e1; } td.fail { background: #fbe3e1; }
-img { max-width: 100%; border: 1px solid #eee; margin: 0.5em 0; }
+div.figure { overflow-x: auto; margin: 0.5em 0; }
+div.figure img { display: block; width: 100%; height: auto; outline: 1px solid #eee;
+              outline-offset: -1px; }
+h4 { margin-bottom: 0.2em; } p.caption { margin: 0.8em 0 0 0; }
 .note { color: #666; font-size: 0.9em; } code { background: #f5f5f5; padding: 0 0.25em; }
 """
 
 
+def _png_size(data: bytes) -> tuple[int, int] | None:
+    """A PNG's (width, height) from its IHDR chunk; None for anything else."""
+    if len(data) < 24 or data[:8] != b"\x89PNG\r\n\x1a\n" or data[12:16] != b"IHDR":
+        return None
+    return int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
+
+
 def _image(path: Path, alt: str) -> str:
+    """A PNG embedded at page width, but never below MIN_SCALE of its own size: a wider plot
+    (a long run's p over time) keeps its text readable and scrolls sideways instead."""
     if not path.is_file():
         return f'<p class="note">({html.escape(alt)}: not drawn)</p>'
-    data = base64.b64encode(path.read_bytes()).decode()
-    return f'<img alt="{html.escape(alt)}" src="data:image/png;base64,{data}">'
+    raw = path.read_bytes()
+    data = base64.b64encode(raw).decode()
+    size = _png_size(raw)
+    style = ""
+    if size is not None:
+        width = size[0]
+        style = f' style="max-width:{width}px;min-width:{math.ceil(width * MIN_SCALE)}px"'
+    return (
+        f'<div class="figure"><img alt="{html.escape(alt)}"{style} '
+        f'src="data:image/png;base64,{data}"></div>'
+    )
 
 
 def _cell(value: Any) -> str:
@@ -108,6 +133,102 @@ def report_data(ctx: StageContext) -> dict[str, Any]:
     }
 
 
+_LIGHT = {  # Perturbations.lighting in words (drivelog.simulate.config.Lighting)
+    "dim": "dim light (55 % of it, twice the sensor noise)",
+    "bright": "bright light (145 %, highlights clipped)",
+    "warm": "warm tungsten-like light (85 %)",
+    "flicker": "flickering light (up to 30 % darker from frame to frame)",
+}
+
+
+def _perturbation_words(perturb: Any) -> str:
+    """A simulated fleet's perturbations in words; "" for none."""
+    changes = []
+    lighting = str(getattr(perturb, "lighting", "normal"))
+    if lighting != "normal":
+        changes.append(_LIGHT.get(lighting, f"{lighting} light"))
+    yaw = float(getattr(perturb, "yaw_offset_deg", 0.0))
+    if yaw:
+        side = "left" if yaw > 0 else "right"
+        changes.append(f"the camera turned {abs(yaw):g}° to the {side}")
+    speed = float(getattr(perturb, "speed_scale", 1.0))
+    if speed != 1.0:
+        changes.append(f"driven at {speed:g}x the speed")
+    distractors = int(getattr(perturb, "distractors", 0))
+    if distractors:
+        changes.append(f"{distractors} moving objects near the route")
+    if not changes:
+        return ""
+    first = int(getattr(perturb, "from_run", 0))
+    if first == 0:
+        runs = "every run"
+    elif first == 1:
+        runs = "the runs from r1 on (r0, the taught run, unchanged)"
+    else:
+        runs = f"the runs from r{first} on (r0 to r{first - 1} unchanged)"
+    return f"{runs} with {', '.join(changes)}"
+
+
+def _fleet_plans(ctx: StageContext) -> dict[str, Any]:
+    """The simulated fleets' configs by name (none for recorded drives)."""
+    return {plan.name: plan.config for plan in getattr(ctx.config, "fleets", ())}
+
+
+def _fleet_words(ctx: StageContext, fleet: dict[str, Any]) -> str:
+    """One fleet in words: ``24 courses of the office world, spread over 8 buildings ...``."""
+    runs = fleet["runs"]
+    courses = len({r.get("course", Path(r["path"]).parent.name) for r in runs})
+    per = f"{len(runs)} runs" if courses == 0 else f"{len(runs) // max(courses, 1)} runs each"
+    plan = _fleet_plans(ctx).get(fleet["name"])
+    if plan is None:
+        return f"{len(runs)} recorded runs ({fleet['name']})"
+    words = f"{courses} course{'s' if courses != 1 else ''} of the simulated {plan.world} world"
+    buildings = min(int(getattr(plan, "buildings", 1)), courses)  # course k: building k mod B
+    if buildings > 1:
+        words += (
+            f", spread over {buildings} buildings of its kind (the {plan.world} itself and "
+            f"{buildings - 1} other{'s' if buildings > 2 else ''} laid out and painted anew)"
+        )
+    words += f", {per}"
+    perturbed = _perturbation_words(getattr(plan, "perturb", None))
+    return f"{words}; {perturbed}" if perturbed else words
+
+
+def _set_heading(ctx: StageContext, name: str) -> str:
+    """A test set's heading (its name in words) and a line of what it drives."""
+    fleet = next((f for f in _drive_fleets(ctx) if f["name"] == name), None)
+    heading = f"<h3>Test set “{html.escape(_set_title(name))}”</h3>"
+    if fleet is None:
+        return heading
+    return f'{heading}\n<p class="note">{html.escape(_fleet_words(ctx, fleet))}.</p>'
+
+
+def _drive_fleets(ctx: StageContext) -> list[dict[str, Any]]:
+    fleets: list[dict[str, Any]] = ctx.records.get("drives", {}).get("fleets", [])
+    return fleets
+
+
+def _detector_title(detector: str) -> str:
+    """A detector's name in words: ``ensemble(3x mcn-lstm)`` -> ``Ensemble of 3 MCN-LSTM
+    models (the mean of their p)``, ``seqslam`` -> ``SeqSLAM baseline``."""
+    if detector == "seqslam":
+        return "SeqSLAM baseline (image differences along the taught path)"
+    if detector.startswith("naive"):
+        return "Naive classifier baseline (is this frame window a section end, no reference)"
+    if detector.startswith("ensemble(") and detector.endswith(")"):
+        count, _, model = detector[len("ensemble(") : -1].partition("x ")
+        if count.isdigit():
+            return f"Ensemble of {count} {model.upper()} models (the mean of their p)"
+    if detector.startswith("mcn"):
+        return f"{detector.upper()} model"
+    return detector
+
+
+def _pair_short(pair: str) -> str:
+    """A pair as a table header: ``lab-c00:r0->r1`` -> ``lab-c00: r0 → r1``."""
+    return pair.replace(":", ": ", 1).replace("->", " → ")
+
+
 def _results_html(ctx: StageContext) -> str:
     parts = []
     sets = ctx.records.get("eval", {}).get("sets", {})
@@ -117,12 +238,13 @@ def _results_html(ctx: StageContext) -> str:
             [s["detector"], *[s.get(p, math.nan) for p in pairs], s["mean"], s["passed"]]
             for s in data["summary"]
         ]
-        parts.append(f"<h3>{html.escape(name)}</h3>")
-        parts.append(_table(["detector", *pairs, "mean", "passed"], rows, _score_class))
+        parts.append(_set_heading(ctx, name))
+        headers = ["detector", *(_pair_short(p) for p in pairs), "mean", "pairs passed"]
+        parts.append(_table(headers, rows, _score_class))
         detail = [
             [
                 r["detector"],
-                r["pair"],
+                _pair_short(r["pair"]),
                 r["score"],
                 "yes" if r["passed"] else "no",
                 f"{r['sections_passed']}/{r['sections']}",
@@ -162,52 +284,93 @@ def _pair_title(pair: str) -> str:
     return f"course {course}: {words}" if course else words
 
 
+def _review_link(result_id: str) -> str:
+    """A link to one eval result in a running `drivelog review ... --eval` (default address)."""
+    address = f"{REVIEW_ADDRESS}#eval={quote(result_id, safe='/')}"
+    return f'<a href="{html.escape(address)}">open in drivelog review</a>'
+
+
 def _prediction_plots(ctx: StageContext) -> str:
     """Every detector's plot of every pair, grouped by test set and detector, under words."""
-    parts = []
+    parts = [
+        (
+            '<p class="note">Each plot is one repeat run: p (the detector\'s probability that '
+            "the car is at the end of the current section) over its frames, each section's end "
+            "green and the buffer before it orange. A section passes when p stays under 0.5 in "
+            "its body (no more than 5 frames in a row at or over it) and rises over 0.5 for 5 "
+            "frames in a row in its buffer or end (the trigger); a red band is a section that "
+            "failed (SPEC §8). The links open the same result in <code>drivelog review</code> "
+            "(started as above, on its default address), where a click on the trace shows the "
+            "repeat run's frame there.</p>"
+        )
+    ]
     for name, data in ctx.records.get("eval", {}).get("sets", {}).items():
         runs = ctx.out / EVAL_DIR / name / "runs"
-        parts.append(f"<h3>Test set: {html.escape(_set_title(name))}</h3>")
+        parts.append(_set_heading(ctx, name))
         by_detector: dict[str, list[str]] = {}
         for row in data["rows"]:
             by_detector.setdefault(row["detector"], []).append(row["pair"])
         for detector, pairs in by_detector.items():
-            parts.append(f"<h4>{html.escape(detector)}</h4>")
+            parts.append(f"<h4>{html.escape(_detector_title(detector))}</h4>")
             for pair in pairs:
                 png = runs / _plot_file(detector) / f"{_plot_file(pair)}.png"
                 title = f"{detector}, {_pair_title(pair)}"
-                parts.append(f'<p class="note">{html.escape(_pair_title(pair))}</p>')
+                result = f"{name}/runs/{_plot_file(detector)}/{_plot_file(pair)}"
+                parts.append(
+                    f'<p class="caption note">{html.escape(_pair_title(pair))} · '
+                    f"{_review_link(result)}</p>"
+                )
                 parts.append(_image(png, title))
     return "\n".join(parts)
 
 
 def _experiment_html(ctx: StageContext) -> str:
-    """What the experiment is: trained on which drives, tested one-shot on which."""
-    fleets = ctx.records.get("drives", {}).get("fleets", [])
-
-    def describe(role: str) -> str:
-        named = [
-            f"{f['name']} ({f.get('world', 'recorded')}, {len(f['runs'])} runs)"
-            for f in fleets
-            if f["role"] == role
-        ]
-        return ", ".join(named) or "none"
-
-    sets = list(ctx.records.get("eval", {}).get("sets", {}))
-    perturbed = any("perturb" in n for n in sets)
-    return (
-        f"<p>Trained on: {html.escape(describe('train'))}. Tested one-shot on courses never "
-        f"seen in training: {html.escape(', '.join(_set_title(n) for n in sets) or 'none')} "
-        "(each pair: the detector is taught the path from one run and must recognise every "
-        "section end in another run of the same course)."
-        + (
-            " <em>Perturbed</em> sets drive the same courses with the repeat runs changed: "
-            "dimmer light and the camera turned by a few degrees."
-            if perturbed
-            else ""
+    """What the experiment is: trained on which drives, tested one-shot on which, in words."""
+    fleets = _drive_fleets(ctx)
+    train = [f for f in fleets if f["role"] == "train"]
+    tests = [f for f in fleets if f["role"] != "train"]
+    plans = _fleet_plans(ctx)
+    train_worlds = {plans[f["name"]].world for f in train if f["name"] in plans}
+    items = [
+        f"<li><b>Trained on</b> {html.escape(_fleet_words(ctx, f))}: labelled, paired and "
+        "used to train every detector (the SeqSLAM baseline only calibrates its threshold "
+        "there).</li>"
+        for f in train
+    ]
+    for fleet in tests:
+        plan = plans.get(fleet["name"])
+        if plan is not None and plan.world not in train_worlds:
+            seen = f"the {plan.world} world was never seen in training"
+        elif plan is not None:
+            seen = f"the {plan.world} world is also the training world: not held out"
+        else:
+            seen = "recordings kept out of training"
+        items.append(
+            f"<li><b>Tested one-shot</b> on test set “{html.escape(_set_title(fleet['name']))}”: "
+            f"{html.escape(_fleet_words(ctx, fleet))} ({html.escape(seen)}).</li>"
         )
-        + "</p>"
+    if not tests:
+        items.append("<li>No test drives: the training courses were scored (not held out).</li>")
+    perturbed = [
+        f["name"]
+        for f in tests
+        if _perturbation_words(getattr(plans.get(f["name"]), "perturb", None))
+    ]
+    explain = (
+        "<p><b>One-shot</b>: for each pair the detector is shown one run of a course once (the "
+        "taught run) and must then recognise, in another run of the same course (the "
+        "repeat), the end of every section as the car reaches it; nothing of the course was "
+        "in its training. "
     )
+    if perturbed:
+        names = ", ".join(f"“{_set_title(n)}”" for n in perturbed)
+        explain += (
+            f"<b>Perturbed</b> ({html.escape(names)}): the same courses driven again with the "
+            "repeat runs changed as listed above, so the detector must recognise places "
+            "under conditions other than those it was taught in. "
+        )
+    explain += "</p>"
+    return f"<ul>{''.join(items)}</ul>{explain}"
 
 
 def _curves_html(ctx: StageContext, train: dict[str, Any]) -> str:
@@ -218,9 +381,11 @@ def _curves_html(ctx: StageContext, train: dict[str, Any]) -> str:
     parts = []
     for k, member in enumerate(members):
         curve = Path(member["checkpoint"]).parent / "training-curve.png"
+        auroc = member.get("val_auroc")
+        scored = "" if auroc is None else f", validation AUROC {float(auroc):.3f}"
         parts.append(
-            f'<p class="note">member {k} (seed {member.get("seed", "?")}, '
-            f"{member.get('steps', 0)} steps)</p>"
+            f'<p class="caption note">Member {k + 1} of {len(members)}: seed '
+            f"{member.get('seed', '?')}, {member.get('steps', 0)} steps{scored}</p>"
         )
         parts.append(_image(ctx.out / curve, f"ensemble member {k} training curve"))
     return "\n".join(parts)
@@ -266,10 +431,12 @@ def render_html(ctx: StageContext, figures: dict[str, Path]) -> str:
         _image(figures.get("split", Path()), "section split of one run"),
         (
             "<p>To see every run's sections over its frames and correct them, and each "
-            "detector's p over time on each repeat run: <code>drivelog review "
+            "detector's p over time on each repeat run, run <code>drivelog review "
             f"{html.escape(str(ctx.out / DATASET_DIR))} --eval "
-            f"{html.escape(str(ctx.out / EVAL_DIR))}</code> (a local page; corrections apply "
-            "on the next <code>drivelog label</code>).</p>"
+            f"{html.escape(str(ctx.out / EVAL_DIR))}</code> and open "
+            f'<a href="{REVIEW_ADDRESS}">{REVIEW_ADDRESS}</a> (a page on this machine; '
+            "Ctrl-C stops it; corrections are saved in the dataset and applied by the next "
+            "<code>drivelog label</code>).</p>"
         ),
         "<h2>Training pairs</h2>",
         _table(
