@@ -13,6 +13,8 @@
     GET  /api/consistency                  every course's sequences with the saved corrections
     GET  /api/eval                         the eval folder's results (``--eval``), with scores
     GET  /api/eval/SET/runs/DETECTOR/PAIR  one result: p per frame, false alarms and misses
+    GET  /api/eval/SET/runs/DETECTOR/PAIR/frames/N.jpg  frame N of that result's repeat run
+                                           (the drive log it names; in the dataset or not)
     POST /api/consistency                  the same for a draft overrides document (live view)
 
 Every error is ``{"error": "one line"}`` with a 4xx status. Run ids from a URL go through
@@ -63,6 +65,16 @@ class Response:
     @property
     def json(self) -> Any:
         return json.loads(self.body)
+
+
+def _pair_name(data: dict[str, Any], path: Path) -> str:
+    """An eval result's (teach, repeat) pair as words: ``lab-c00: r0 -> r1`` (the drive logs'
+    course folder and run names), else its file name."""
+    teach, repeat = (Path(str(data.get(k) or "")) for k in ("teach", "repeat"))
+    if teach.name and repeat.name:
+        runs = f"{teach.stem} -> {repeat.stem}"
+        return f"{repeat.parent.name}: {runs}" if repeat.parent.name else runs
+    return path.stem.replace("_to_", " -> ")
 
 
 class ApiError(DrivelogError):
@@ -224,6 +236,8 @@ class ReviewApi:
             return json_response(self.consistency(self._draft(body)))
         if route == ["eval"] and method == "GET":
             return json_response(self.list_eval())
+        if len(route) > 3 and route[0] == "eval" and route[-2] == "frames" and method == "GET":
+            return self.eval_frame("/".join(route[1:-2]), route[-1])
         if len(route) > 1 and route[0] == "eval" and method == "GET":
             return json_response(self.eval_result("/".join(route[1:])))
         if len(route) == 3 and route[0] == "runs" and method == "GET":
@@ -338,7 +352,7 @@ class ReviewApi:
                     "id": relative,
                     "set": relative.split("/runs/")[0] if "/runs/" in relative else "",
                     "detector": data.get("detector"),
-                    "pair": path.stem.replace("_to_", " -> "),
+                    "pair": _pair_name(data, path),
                     "score": data.get("score"),
                     "passed": data.get("passed"),
                 }
@@ -348,9 +362,8 @@ class ReviewApi:
             "results": results,
         }
 
-    def eval_result(self, relative: str) -> dict[str, Any]:
-        """One result: p per frame, the threshold, and per section its false alarms (p at or
-        over the threshold in the body) and whether it triggered (a miss when not)."""
+    def _eval_data(self, relative: str) -> tuple[Path, dict[str, Any]]:
+        """An eval result file inside the eval folder, parsed."""
         if self.eval_dir is None:
             raise ApiError(404, "no eval folder; start drivelog review with --eval EVAL_DIR")
         try:
@@ -361,6 +374,51 @@ class ReviewApi:
             raise ApiError(404, f"no eval result {relative!r} in {self.eval_dir}")
         try:
             data = json.loads(path.read_text())
+        except (OSError, ValueError) as err:
+            raise ApiError(422, f"{path}: not an eval result drivelog wrote ({err})") from err
+        if not isinstance(data, dict):
+            raise ApiError(422, f"{path}: not an eval result drivelog wrote (not an object)")
+        return path, data
+
+    def eval_frame(self, relative: str, name: str) -> Response:
+        """Frame N (first camera) of the repeat run an eval result names, as JPEG: the drive
+        log is the one the result file names, never a path from the request."""
+        from drivelog.io.drive_log import DriveLogReader
+
+        path, data = self._eval_data(relative)
+        stem = name.removesuffix(".jpg")
+        if not stem.isdigit():
+            raise ApiError(400, f"frame {name!r}: ask for frames/N.jpg with N a frame index")
+        repeat = Path(str(data.get("repeat", "")))
+        if not repeat.is_absolute():
+            repeat = path.parent / repeat
+        if not data.get("repeat") or not repeat.is_file():
+            raise ApiError(404, f"{path}: its repeat run's drive log {str(repeat)!r} is not here")
+        key = ("eval", str(repeat.resolve()))
+        with self._lock:
+            if key not in self._readers:
+                if len(self._readers) >= _OPEN_READERS:
+                    self._readers.pop(next(iter(self._readers)))[1].close()
+                self._readers[key] = (threading.Lock(), DriveLogReader(repeat.resolve()))
+            lock, reader = self._readers[key]
+        index = int(stem)
+        with lock:
+            n_frames = len(reader.controls())
+            if index >= n_frames:
+                raise ApiError(404, f"{repeat} has frames 0..{n_frames - 1}, not {index}")
+            frame = next(reader.iter_frames(index, index + 1))
+        image = frame.images[0]
+        if not image.startswith(b"\xff\xd8"):  # a PNG drive log: serve it as JPEG all the same
+            from drivelog.io.images import decode_bgr, encode_jpeg
+
+            image = encode_jpeg(decode_bgr(image), 90)
+        return Response(200, "image/jpeg", image, (("Cache-Control", "max-age=3600"),))
+
+    def eval_result(self, relative: str) -> dict[str, Any]:
+        """One result: p per frame, the threshold, and per section its false alarms (p at or
+        over the threshold in the body) and whether it triggered (a miss when not)."""
+        path, data = self._eval_data(relative)
+        try:
             predictions = [math.nan if p is None else float(p) for p in data["predictions"]]
             report = data["report"]
             threshold = float(report["config"]["threshold"])

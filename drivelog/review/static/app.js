@@ -16,6 +16,7 @@ const state = {
   playing: false,
   consistency: {},
   eval: null, // the eval result shown (--eval)
+  evalFrame: null, // the frame under the eval cursor (its image shown), or null
   pairs: null, // the selected section's pairs (drivelog pairs build)
   pairsKey: "",
 };
@@ -571,14 +572,18 @@ function bind() {
 }
 
 // -- an eval folder: p over time against the sections -----------------------------------------
-async function loadEval() {
+async function loadEval(wanted) {
   let listing;
   try {
     listing = await api("GET", "/api/eval");
   } catch (err) {
+    if (wanted) setStatus(err.message, "error");
     return;
   }
-  if (!listing.results.length) return;
+  if (!listing.results.length) {
+    if (wanted) setStatus(`no eval results: start drivelog review with --eval EVAL_DIR to see ${JSON.stringify(wanted)}`, "error");
+    return;
+  }
   $("eval").hidden = false;
   const select = $("eval-result");
   for (const r of listing.results) {
@@ -588,16 +593,25 @@ async function loadEval() {
   select.onchange = showEval;
   $("eval-open").onclick = () => {
     const run = state.eval && state.eval.repeat_run;
-    if (run) openRun(run.course_id, run.run_id);
+    const frame = state.evalFrame;
+    if (run) openRun(run.course_id, run.run_id).then(() => { if (frame !== null) setFrame(frame); });
   };
   $("eval-trace").onclick = (e) => {
-    const run = state.eval && state.eval.repeat_run;
-    if (!run) return;
+    if (!state.eval) return;
     const rect = e.target.getBoundingClientRect();
-    const frame = Math.floor(((e.clientX - rect.left) / rect.width) * state.eval.predictions.length);
-    openRun(run.course_id, run.run_id).then(() => setFrame(frame));
+    const n = state.eval.predictions.length;
+    showEvalFrame(Math.max(0, Math.min(n - 1, Math.floor(((e.clientX - rect.left) / rect.width) * n))));
   };
+  if (wanted) {
+    if (listing.results.some((r) => r.id === wanted)) select.value = wanted;
+    else setStatus(`no eval result ${JSON.stringify(wanted)} in ${listing.eval_dir}`, "error");
+  }
   await showEval();
+  if (wanted && select.value === wanted) {
+    const run = state.eval.repeat_run;
+    if (run) await openRun(run.course_id, run.run_id);
+    $("eval").scrollIntoView();
+  }
 }
 
 async function showEval() {
@@ -613,6 +627,27 @@ async function showEval() {
   $("eval-summary").textContent = `score ${Number(r.score).toFixed(3)}, ${misses} missed sections, ${alarms} false-alarm stretches` +
     (r.repeat_run ? "" : " (the repeat run is not in this dataset)");
   $("eval-open").disabled = !r.repeat_run;
+  state.evalFrame = null;
+  $("eval-view").hidden = true;
+  drawEval();
+}
+
+// the repeat run's frame at an eval cursor, from the drive log the result names
+function showEvalFrame(frame) {
+  const r = state.eval;
+  state.evalFrame = frame;
+  const p = r.predictions[frame];
+  const section = r.sections.find((s) => s.start <= frame && frame < s.stop);
+  let where = "outside the sections";
+  if (section) {
+    const part = frame >= section.end_start ? "its end" : frame >= section.buffer_start ? "its buffer" : "its body";
+    where = `section ${r.sections.indexOf(section)} (${section.direction}), in ${part}`;
+    if (section.missed) where += "; this section never triggered (a miss)";
+    if (section.false_alarm_frames.some(([a, b]) => a <= frame && frame < b)) where += "; a false alarm here";
+  }
+  $("eval-caption").textContent = `frame ${frame} of the repeat run: p ${p === null ? "-" : p.toFixed(3)}, ${where}`;
+  $("eval-frame").src = `/api/eval/${r.id}/frames/${frame}.jpg`;
+  $("eval-view").hidden = false;
   drawEval();
 }
 
@@ -659,6 +694,10 @@ function drawEval() {
     drawing = true;
   });
   ctx.stroke();
+  if (state.evalFrame !== null && state.evalFrame !== undefined) {
+    ctx.strokeStyle = "#1565c0"; ctx.lineWidth = 1;
+    ctx.beginPath(); ctx.moveTo(x(state.evalFrame + 0.5), 0); ctx.lineTo(x(state.evalFrame + 0.5), height); ctx.stroke();
+  }
 }
 
 async function main() {
@@ -674,14 +713,17 @@ async function main() {
   $("dataset-name").textContent = state.dataset.root;
   renderCourses();
   setStatus("ready: pick a run; corrections are saved to " + state.dataset.overrides_path);
-  const [course, run] = decodeURIComponent(location.hash.slice(1)).split("/");
+  const hash = decodeURIComponent(location.hash.slice(1));
+  // #COURSE/RUN opens a run; #eval=ID (the report's links) shows that eval result
+  const wanted = hash.startsWith("eval=") ? hash.slice("eval=".length) : null;
+  const [course, run] = wanted === null ? hash.split("/") : [];
   const first = state.dataset.courses[0];
   if (course && run && findRun(course, run)) await openRun(course, run);
   else if (first && first.runs.length) {
     await openRun(first.course_id, first.runs[0].run_id);
     if (course) setStatus(`no run ${JSON.stringify(run || "")} of course ${JSON.stringify(course)} in this dataset; showing ${first.course_id}/${first.runs[0].run_id}`, "error");
   }
-  await loadEval();
+  await loadEval(wanted);
 }
 
 main();
