@@ -60,7 +60,7 @@ def _simulate(work: Path, laps: int) -> Path:
 def _naive_thumbnails(path: Path, config: LapConfig) -> np.ndarray:
     import cv2
 
-    from drivelog.ingest.protobuf_wire import read_compressed_image
+    from drivelog.io.protobuf_wire import read_compressed_image
 
     with DriveLogReader(path) as reader:
         meta = reader.meta

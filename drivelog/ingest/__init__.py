@@ -2,7 +2,8 @@
 
 `ingest_sources` is the stage's entry point; `IngestConfig` its configuration. The parts, in the
 data's path: `detect` (which format), `sources` (one adapter per format behind `source.Source`;
-`ros_messages`, `ros_types`, `protobuf_wire` read image messages without copying), `mapping`
+`ros_messages`, `ros_types` and `drivelog.io.protobuf_wire` read image messages without
+copying), `mapping`
 (which stream is which), `frames` (image checks, raw encoding), `sync` (SPEC §1's
 synchronisation, pure), `runs` (frames -> one drive log per run), `convert` (all of it per source,
 many sources in a process pool), `naming` (course and run ids), `receipts` (what a re-run knows:

@@ -112,7 +112,7 @@ def _decode_grey(data: Any, flag: int) -> np.ndarray | None:
 
 
 def _image_payload(data: Any) -> Any:
-    from drivelog.ingest.protobuf_wire import WireFormatError, read_compressed_image
+    from drivelog.io.protobuf_wire import WireFormatError, read_compressed_image
 
     try:
         return read_compressed_image(data).data

@@ -44,8 +44,6 @@ from drivelog.ingest.mapping import (
     field_getter,
     numeric_fields,
 )
-from drivelog.ingest.protobuf_wire import WireFormatError
-from drivelog.ingest.protobuf_wire import read_compressed_image as read_wire_image
 from drivelog.ingest.ros_messages import (
     CAMERA_INFO_TYPES,
     COMPRESSED_IMAGE_TYPES,
@@ -71,6 +69,8 @@ from drivelog.ingest.source import (
 )
 from drivelog.ingest.sources.mcap_linear import LinearReader
 from drivelog.io.mcap_stream import DamageError, check_summary, chunks_in_time_order, iter_chunked
+from drivelog.io.protobuf_wire import WireFormatError
+from drivelog.io.protobuf_wire import read_compressed_image as read_wire_image
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Iterator
