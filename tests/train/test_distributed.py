@@ -4,8 +4,10 @@ rank's run resumes to the uninterrupted run's bytes, and one rank is the plain c
 from __future__ import annotations
 
 import json
+import multiprocessing
 import os
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -15,9 +17,11 @@ from typing import Any
 import pytest
 import torch
 
+from drivelog.errors import TrainError
 from drivelog.io.shards import PairReader
 from drivelog.label import LabelConfig, label_drives
 from drivelog.pairs import PairsConfig, build_pairs
+from drivelog.train.distributed import World, check_agreement, session, share_from_main
 from drivelog.train.pair_dataset import rank_batch_indices
 from drivelog.train.training import epoch_seed
 from tests.factories import course_runs
@@ -203,3 +207,41 @@ def test_one_rank_is_the_plain_command_byte_for_byte(dataset: Path, tmp_path: Pa
     two = _run(_torchrun(2, str(dataset), "-o", str(tmp_path / "one"), *args, "--resume"))
     assert two.returncode != 0
     assert "trains on 1 process(es), this invocation has 2" in two.stderr
+
+
+def _agree(rank: int, port: int, cases: list[list[dict[str, Any]]], queue: Any) -> None:
+    """One of two gloo ranks: for each case, check that the ranks agree on ``case[rank]``."""
+    os.environ.update(MASTER_ADDR="127.0.0.1", MASTER_PORT=str(port))
+    world = World(rank=rank, world_size=2)
+    with session(world, "cpu"):
+        for case in cases:
+            try:
+                check_agreement(world, {"training options": case[rank], "dataset": {"id": 1}})
+                queue.put((rank, "agree", share_from_main(world, f"from rank {rank}")))
+            except TrainError as err:
+                queue.put((rank, "error", str(err)))
+
+
+@pytest.mark.slow
+def test_ranks_that_differ_stop_with_the_same_line() -> None:
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = int(probe.getsockname()[1])
+    cases = [[{"lr": 1e-3}, {"lr": 1e-3}], [{"lr": 1e-3}, {"lr": 1e-4}]]
+    context = multiprocessing.get_context("spawn")  # two real processes, one gloo group
+    queue = context.Queue()
+    ranks = [context.Process(target=_agree, args=(r, port, cases, queue)) for r in (0, 1)]
+    for rank in ranks:
+        rank.start()
+    answers = [queue.get(timeout=STATE_WAIT_S) for _ in range(2 * len(cases))]
+    for rank in ranks:
+        rank.join(timeout=STATE_WAIT_S)
+        assert rank.exitcode == 0
+    same = [(r, kind, text) for r, kind, text in answers if kind == "agree"]
+    assert sorted(same) == [(0, "agree", "from rank 0"), (1, "agree", "from rank 0")]
+    differ = {text for _, kind, text in answers if kind == "error"}
+    assert len(differ) == 1  # every rank raises the same line
+    assert len(answers) == 4
+    (text,) = differ
+    assert text.startswith("rank 1 on ")
+    assert "in training options; start every rank with the same command" in text
