@@ -25,15 +25,28 @@ Row = tuple[str, int, int, int, bytes]  # topic, log time, publish time, sequenc
 
 
 def _library_messages(path: Path) -> list[Row]:
-    """Every message as the mcap library reads it, in file order."""
-    from mcap.reader import make_reader
+    """Every message as the mcap library's stream reader reads it, in file order (its
+    seeking reader needs the channels repeated in the summary, which not every file has)."""
+    from mcap.records import Channel, Message
+    from mcap.stream_reader import StreamReader
 
+    topics: dict[int, str] = {}
+    rows: list[Row] = []
     with path.open("rb") as stream:
-        reader = make_reader(stream)
-        return [
-            (c.topic, m.log_time, m.publish_time, m.sequence, bytes(m.data))
-            for _s, c, m in reader.iter_messages(log_time_order=False)
-        ]
+        for record in StreamReader(stream, skip_magic=False).records:
+            if isinstance(record, Channel):
+                topics[record.id] = record.topic
+            elif isinstance(record, Message):
+                rows.append(
+                    (
+                        topics[record.channel_id],
+                        record.log_time,
+                        record.publish_time,
+                        record.sequence,
+                        bytes(record.data),
+                    )
+                )
+    return rows
 
 
 def _chunked_messages(path: Path) -> list[Row]:
@@ -79,6 +92,10 @@ def own(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def test_the_fixtures_come_from_other_writers() -> None:
+    """Go and C++ mcap (rosbag2's files); the foxglove/mcap conformance files, whose bytes are
+    pinned by the SHA-256 of their Git LFS pointers (the README lists them)."""
+    import hashlib
+
     from mcap.reader import make_reader
 
     libraries = set()
@@ -86,13 +103,25 @@ def test_the_fixtures_come_from_other_writers() -> None:
         with path.open("rb") as stream:
             libraries.add(make_reader(stream).get_header().library)
     assert {"mcap go #(devel)", "libmcap 0.8.0", "libmcap 1.1.0"} <= libraries
+    readme = (OTHERS / "README.md").read_text()
+    conformance = [p for p in OTHER_FILES if "-" in p.stem]
+    assert len(conformance) == 5
+    for path in conformance:
+        assert hashlib.sha256(path.read_bytes()).hexdigest() in readme, path.name
 
 
 @pytest.mark.parametrize("path", OTHER_FILES, ids=[p.name for p in OTHER_FILES])
 def test_both_readers_read_other_writers_files_as_the_library_does(path: Path) -> None:
+    from mcap.reader import SeekingReader
+
     expected = _library_messages(path)
-    assert expected
-    assert _chunked_messages(path) == expected
+    with path.open("rb") as stream:
+        summary = SeekingReader(stream).get_summary()
+    assert summary is not None
+    if summary.chunk_indexes and summary.channels:
+        # the chunk reader reads indexed chunks of files that list their channels in the summary
+        # (as drive logs do); the others are read by the salvage reader only
+        assert _chunked_messages(path) == expected
     salvaged, reader = _salvaged_messages(path.read_bytes())
     assert salvaged == expected
     assert reader.error is None
@@ -101,6 +130,27 @@ def test_both_readers_read_other_writers_files_as_the_library_does(path: Path) -
         size = path.stat().st_size
         assert check_summary(stream, size) is None
         assert check_data_section(stream, size) is None
+
+
+def test_an_attachment_another_writer_wrote_parses() -> None:
+    from mcap.reader import make_reader
+
+    path = OTHERS / "OneAttachment-ax-st-sum.mcap"
+    data = path.read_bytes()
+    with path.open("rb") as stream:
+        reader = make_reader(stream)
+        (expected,) = list(reader.iter_attachments())
+        summary = reader.get_summary()
+    assert summary is not None
+    (index,) = summary.attachment_indexes
+    got = parse_attachment(data[index.offset : index.offset + index.length])
+    assert got == (
+        expected.log_time,
+        expected.create_time,
+        expected.name,
+        expected.media_type,
+        bytes(expected.data),
+    )
 
 
 def test_both_readers_read_drivelogs_own_file_as_the_library_does(own: Path) -> None:
@@ -121,6 +171,8 @@ def test_a_cut_file_salvages_the_whole_messages_before_the_cut(
     path = own if path is None else path
     data = path.read_bytes()
     expected = _library_messages(path)
+    if not expected:
+        pytest.skip("no messages to salvage")
     compressed = path.name == "talker.mcap"
     step = max(len(data) // 40, 1)
     lengths = set()
