@@ -203,6 +203,13 @@ def _set_heading(ctx: StageContext, name: str) -> str:
     return f'{heading}\n<p class="note">{html.escape(_fleet_words(ctx, fleet))}.</p>'
 
 
+def _eval_sets(ctx: StageContext) -> list[tuple[str, dict[str, Any]]]:
+    """The eval's test sets in the order their fleets were given (clean before perturbed)."""
+    sets: dict[str, dict[str, Any]] = ctx.records.get("eval", {}).get("sets", {})
+    order = [f["name"] for f in _drive_fleets(ctx)]
+    return sorted(sets.items(), key=lambda kv: order.index(kv[0]) if kv[0] in order else len(order))
+
+
 def _drive_fleets(ctx: StageContext) -> list[dict[str, Any]]:
     fleets: list[dict[str, Any]] = ctx.records.get("drives", {}).get("fleets", [])
     return fleets
@@ -231,8 +238,7 @@ def _pair_short(pair: str) -> str:
 
 def _results_html(ctx: StageContext) -> str:
     parts = []
-    sets = ctx.records.get("eval", {}).get("sets", {})
-    for name, data in sets.items():
+    for name, data in _eval_sets(ctx):
         pairs = data["pairs"]
         rows = [
             [s["detector"], *[s.get(p, math.nan) for p in pairs], s["mean"], s["passed"]]
@@ -304,7 +310,7 @@ def _prediction_plots(ctx: StageContext) -> str:
             "repeat run's frame there.</p>"
         )
     ]
-    for name, data in ctx.records.get("eval", {}).get("sets", {}).items():
+    for name, data in _eval_sets(ctx):
         runs = ctx.out / EVAL_DIR / name / "runs"
         parts.append(_set_heading(ctx, name))
         by_detector: dict[str, list[str]] = {}

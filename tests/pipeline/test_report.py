@@ -96,6 +96,7 @@ def test_the_report_says_what_the_experiment_is_in_words(out: Path) -> None:
     assert "Ensemble of 2 MCN-LSTM models (the mean of their p)" in headings
     assert "Test set “perturbed”" in headings
     assert "Test set “test”" in headings
+    assert headings.index("Test set “test”") < headings.index("Test set “perturbed”")  # as given
     described = page.split("<h3>Test set “perturbed”</h3>")[1].split("</p>")[0]
     assert "1 course of the simulated lab world, 2 runs each; the runs from r1 on" in described
 
