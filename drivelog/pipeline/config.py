@@ -324,6 +324,17 @@ class DemoSize:
     naive_steps: int = 300
     val_batches: int = 50
     sections: tuple[int, int] = (8, 12)
+    # the simulated stereo camera at half the ZED's 672x376 per eye: the model sees 84x47
+    # frames either way (decoded at 1/4 in the DCT instead of 1/8), the simulator renders and
+    # encodes a quarter of the pixels and the drive logs take a quarter of the disk
+    image_size: tuple[int, int] = (336, 188)
+    # frame shards at zstd level 3: model-size frames of the simulator compress to ~0.6 of
+    # their bytes there (level 1: ~0.75) for ~20 s more CPU over the demo's frames
+    frame_zstd_level: int = 3
+    # the same arithmetic on every machine: fp32 (auto picks bf16 where the CPU has it) and two
+    # torch threads whatever the core count, so the figures do not depend on the machine
+    precision: str = "fp32"
+    threads: int = 2
     extra: dict[str, Any] = field(default_factory=dict)
 
 
@@ -331,6 +342,7 @@ def demo_data(size: DemoSize, *, out: str) -> dict[str, Any]:
     """The demo's pipeline as TOML-shaped data: office world for training, the lab world (never
     seen in training) for one-shot testing, clean and perturbed (dim light, camera turned 4 deg)."""
     sections = list(size.sections)
+    camera = {"image_width": size.image_size[0], "image_height": size.image_size[1]}
     test = {
         "role": "test",
         "world": "lab",
@@ -338,6 +350,7 @@ def demo_data(size: DemoSize, *, out: str) -> dict[str, Any]:
         "runs": size.test_runs,
         "seed": 1,
         "sections": sections,
+        **camera,
     }
     return {
         "pipeline": {"out": out, "jobs": 2},
@@ -350,6 +363,7 @@ def demo_data(size: DemoSize, *, out: str) -> dict[str, Any]:
                 "runs": size.train_runs,
                 "seed": 0,
                 "sections": sections,
+                **camera,
             },
             "test": test,
             # the same runs, the repeats perturbed (the teach run r0 stays clean)
@@ -366,12 +380,15 @@ def demo_data(size: DemoSize, *, out: str) -> dict[str, Any]:
             "augment": ["mirror", "near-neg"],
             "negatives_reach_back": True,
             "positive_lead": size.positive_lead,
+            "frame_zstd_level": size.frame_zstd_level,
         },
         "train": {
             "members": size.train_members,
             "epochs": 50,
             "max_steps": size.train_steps,
             "val_batches": size.val_batches,
+            "precision": size.precision,
+            "threads": size.threads,
             "model_options": dict(size.model_options),
         },
         "baselines": {
@@ -379,6 +396,8 @@ def demo_data(size: DemoSize, *, out: str) -> dict[str, Any]:
                 "epochs": 50,
                 "max_steps": size.naive_steps,
                 "val_batches": size.val_batches,
+                "precision": size.precision,
+                "threads": size.threads,
             }
         },
         **size.extra,

@@ -371,9 +371,20 @@ def eval_sets(ctx: StageContext) -> dict[str, list[Any]]:
     return sets
 
 
+def drop_frame_cache(ctx: StageContext) -> None:
+    """Remove the dataset's frame cache once the models are trained: a raw copy of every frame
+    shard (as large as all of them), read only by training, which rebuilds it when it runs."""
+    from drivelog.contracts.shards import CACHE_DIR
+
+    cache = ctx.out / DATASET_DIR / CACHE_DIR
+    if cache.is_dir() and not cache.is_symlink():
+        remove_tree(cache, root=ctx.out)
+
+
 def run_eval(ctx: StageContext) -> tuple[list[str], dict[str, Any]]:
     from drivelog.train.eval_table import EvalRequest, run_evaluation
 
+    drop_frame_cache(ctx)
     ctx.fresh_dir(EVAL_DIR)
     models = tuple(detector_checkpoints(ctx))
     summary: dict[str, Any] = {"sets": {}}
