@@ -1,7 +1,8 @@
 """One-shot quality on laps: teach lap -> repeat lap, every ordered pair of held-out laps.
 
-    .venv/bin/python bench/oneshot_laps.py [--quick] [--real /work/realdata/hzy] [--work DIR]
-        [--seed 0] [--max-steps 600] [--members 1] [--val-oneshot] [--train-args "..."]
+    .venv/bin/python bench/oneshot_laps.py [--quick] [--real /work/realdata/hzy/mycar/data]
+        [--work DIR] [--seed 0] [--max-steps 600] [--members 1] [--no-val-oneshot]
+        [--train-args "..."]
 
 Small-car conditions (`drivelog simulate --preset small-car`: one 160x120 camera, 20 fps,
 ``--steering pulsed`` keyboard taps, ``--lookalike 0.5`` half the corridors alike), every run one
@@ -18,9 +19,12 @@ continuous session of several laps. Everything goes through drivelog's CLI, as a
    --positive-lead 6``), `drivelog train` (``--train-args``, default the README's: ``--filters 32
    --embedding 25 --input-norm frame``) for drivelog's MCN (an ensemble with ``--members K``) and
    ``--model naive`` for the naive classifier;
-5. `drivelog eval --baseline seqslam --dataset DS --pairs FILE` on (a) every ordered pair of the
-   held-out laps (session r1) of each trained course and (b) every ordered pair of laps of each
-   never-trained course. Only laps that label ``ok`` (the course's sequence) are paired.
+5. `drivelog eval --baseline seqslam --dataset DS --pairs FILE --gate both` on (a) every
+   ordered pair of the held-out laps (session r1) of each trained course and (b) every ordered
+   pair of laps of each never-trained course. Only laps that label ``ok`` (the course's sequence)
+   are paired. drivelog's recipe is the MCN with the progress gate its memories carry by default
+   (`drivelog.train.progress`); ``--gate both`` also gives every detector's ungated rows (the
+   paper's rule), so the gate's effect shows on the same pairs.
 
 ``--real TUB`` adds (c): a real recording of repeated passes (a Donkey tub whose recorder stopped
 while the car was carried back, e.g. /work/realdata/hzy/mycar/data), cut into passes at its time
@@ -28,11 +32,13 @@ gaps (`drivelog ingest --split-gap`, ``--real-gap-s``; see bench/real_laps.py), 
 heading rule, every ordered pair of its first ``--real-passes`` ok passes, with the same
 detectors (never trained on it).
 
-Prints ONE table: per detector and split, mean, median and pairs passing (every section passed,
+Prints ONE table: per split and detector, mean, median and pairs passing (every section passed,
 SPEC §8; a pass can score under 0.5 when its sections pass with low accuracies). The same
-options and seed give the same table. Measured on the 2-core EPYC with other work running (load
-4-6): ``--quick`` 8 minutes, the default 23 (``--val-oneshot``; its eval of 60 pairs x 3 detectors
-7 minutes, its two trainings 8): trim ``--courses``/``--unseen``/``--laps`` to go faster.
+options and seed give the same table. The MCN's best.pt is chosen by the one-shot score on
+session r2 (``--val-pairs``; ``--no-val-oneshot``: by the pair split). The naive classifier
+trains ``--naive-steps`` (default a third of the MCN's). On the 2-core EPYC with other work
+running (load 8-13), ``--quick --real`` took 31 minutes (train 15, eval of 48 pairs x 3 detectors
+x gate and no gate 10); trim ``--courses``/``--unseen``/``--laps`` to go faster.
 """
 
 from __future__ import annotations
@@ -49,6 +55,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 OK_CODES = (0, 3)  # drivelog: 0 clean, 3 written with warnings
@@ -150,6 +157,48 @@ def split_by_run(laps: Path, dest: Path, run_prefix: str) -> Path:
     return dest
 
 
+def role(detector: str) -> str:
+    """What a detector row of the table stands for."""
+    base, _, gate = detector.partition(" (")
+    name = "SeqSLAM" if base == "seqslam" else "naive" if base.startswith("naive") else "MCN"
+    if not gate:
+        return "**drivelog's recipe** (MCN + progress gate)" if name == "MCN" else f"{name} + gate"
+    return f"{name}, paper's rule (no gate)"
+
+
+def table(
+    results: dict[str, Any], split_of: dict[str, str], splits: list[str], detectors: list[str]
+) -> str:
+    """The one table: per split and detector, mean, median and pairs passing."""
+
+    def rank(detector: str) -> tuple[int, bool, str]:
+        base = detector.partition(" (")[0]
+        kind = 1 if base == "seqslam" else 2 if base.startswith("naive") else 0
+        return kind, ("(no gate)" in detector) == (kind == 0), detector
+
+    order = sorted(detectors, key=rank)
+    lines = [
+        "| split | detector | row | mean | median | pairs passing |",
+        "| --- | --- | --- | ---: | ---: | ---: |",
+    ]
+    for split in splits:
+        for detector in order:
+            rows = [
+                r for r in results["rows"] if r["detector"] == detector
+                and split_of.get(r["pair"]) == split
+            ]  # fmt: skip
+            if not rows:
+                lines.append(f"| {split} | {role(detector)} | {detector} | - | - | 0 / 0 |")
+                continue
+            scores = [float(r["score"]) for r in rows]
+            passed = sum(bool(r["passed"]) for r in rows)
+            lines.append(
+                f"| {split} | {role(detector)} | {detector} | {statistics.fmean(scores):.3f} | "
+                f"{statistics.median(scores):.3f} | {passed} / {len(rows)} |"
+            )
+    return "\n".join(lines)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="fewer courses, laps and steps")
@@ -164,13 +213,15 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0, help="simulation and training seed")
     parser.add_argument("--courses", type=int, help="trained courses (default 3, quick 2)")
     parser.add_argument("--unseen", type=int, help="never-trained courses (default 2, quick 1)")
-    parser.add_argument("--laps", type=int, help="laps a session (default 4, quick 3)")
-    parser.add_argument("--max-steps", type=int, help="training steps (default 600, quick 150)")
+    parser.add_argument("--laps", type=int, help="laps a session (default 3)")
+    parser.add_argument("--max-steps", type=int, help="training steps (default 600, quick 200)")
+    parser.add_argument("--naive-steps", type=int, help="naive classifier steps (MAX_STEPS/3)")
     parser.add_argument("--members", type=int, default=1, help="MCN ensemble members")
     parser.add_argument("--no-naive", action="store_true", help="leave the naive classifier out")
     parser.add_argument(
         "--val-oneshot",
-        action="store_true",
+        action=argparse.BooleanOptionalAction,
+        default=True,
         help="train the MCN with --val-pairs (laps of a third session r2 of each trained "
         "course, never tested on) and --val-every-steps MAX_STEPS/6: best.pt by one-shot score",
     )
@@ -179,8 +230,9 @@ def main() -> None:
     args = parser.parse_args()
     courses = args.courses or (2 if args.quick else 3)
     unseen = args.unseen or (1 if args.quick else 2)
-    n_laps = args.laps or (3 if args.quick else 4)
-    steps = args.max_steps or (150 if args.quick else 600)
+    n_laps = args.laps or 3
+    steps = args.max_steps or (200 if args.quick else 600)
+    naive_steps = args.naive_steps or max(1, steps // 3)
     work = args.work or Path(tempfile.mkdtemp(prefix="oneshot-laps-"))
     work.mkdir(parents=True, exist_ok=True)
     log: list[str] = []
@@ -227,13 +279,14 @@ def main() -> None:
                    *shlex.split(args.train_args)], log)  # fmt: skip
     models = [mcn / ("ensemble.json" if args.members > 1 else "best.pt")]
     if not args.no_naive:
-        run(["train", str(ds), "-o", str(work / "naive"), "--model", "naive", *common], log)
+        naive = ["--max-steps", str(naive_steps), *common[2:]]
+        run(["train", str(ds), "-o", str(work / "naive"), "--model", "naive", *naive], log)
         models.append(work / "naive" / "best.pt")
     pairs_file = work / "pairs.toml"
     write_pairs(pairs_file, pairs)
     evaluated = work / "eval"
     cmd = ["eval", "--dataset", str(ds), "--baseline", "seqslam", "--pairs", str(pairs_file),
-           "-o", str(evaluated), "--no-plots", "-q"]  # fmt: skip
+           "-o", str(evaluated), "--no-plots", "--gate", "both", "-q"]  # fmt: skip
     for model in models:
         cmd += ["-m", str(model)]
     t_eval = run(cmd, log)
@@ -253,23 +306,7 @@ def main() -> None:
         f"held out: session r1 of those courses; unseen: {unseen} lab courses"
     )
     print()
-    print("| split | detector | mean | median | pairs passing |")
-    print("| --- | --- | ---: | ---: | ---: |")
-    for split in splits:
-        for detector in detectors:
-            rows = [
-                r for r in results["rows"] if r["detector"] == detector
-                and split_of.get(r["pair"]) == split
-            ]  # fmt: skip
-            if not rows:
-                print(f"| {split} | {detector} | - | - | 0 / 0 |")
-                continue
-            scores = [float(r["score"]) for r in rows]
-            passed = sum(bool(r["passed"]) for r in rows)
-            print(
-                f"| {split} | {detector} | {statistics.fmean(scores):.3f} | "
-                f"{statistics.median(scores):.3f} | {passed} / {len(rows)} |"
-            )
+    print(table(results, split_of, list(splits), detectors))
     (work / "commands.txt").write_text("\n".join(log) + "\n")
     print(f"\ncommands: {work / 'commands.txt'}; per-pair results: {evaluated / 'results.md'}")
 
