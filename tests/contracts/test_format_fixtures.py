@@ -27,6 +27,7 @@ FORMATS = Path(__file__).resolve().parents[1] / "fixtures" / "formats"
 DRIVE_LOG_V1 = FORMATS / "drive-log-v1"
 DATASET_V1 = FORMATS / "dataset-v1"
 SHARDS_V1 = FORMATS / "shards-v1"
+DRIVE_LOG_V2 = FORMATS / "drive-log-v2"
 
 
 def test_drive_log_v1_reads() -> None:
@@ -43,6 +44,32 @@ def test_drive_log_v1_reads() -> None:
         assert all(len(f.images) == 2 and f.images[0][:2] == b"\xff\xd8" for f in frames)
     pixels = read_model_frames(DRIVE_LOG_V1 / "run1.mcap", height=12, width=16, start=0, stop=5)
     assert pixels.shape == (5, 6, 12, 16)
+
+
+def test_drive_log_v2_reads_its_control_table() -> None:
+    """Version 2 keeps steering in its own table: controls() equals the /control messages."""
+    from drivelog.contracts.drive_log import CONTROL_TOPIC
+
+    with DriveLogReader(DRIVE_LOG_V2 / "run0.mcap") as reader:
+        assert reader.meta.format_version == 2
+        assert reader.meta.frame_count == 54
+        controls = reader.controls()
+        assert len(controls) == 54
+        assert controls.steering_norm.min() < -90  # the left turn
+        messages = [m for _c, m in reader.messages([CONTROL_TOPIC])]
+        assert len(messages) == 54
+        frames = list(reader.iter_frames(10, 14))
+        assert [f.index for f in frames] == [10, 11, 12, 13]
+
+
+def test_drive_logs_v1_and_v2_label_alike(tmp_path: Path) -> None:
+    """The same runs written as version 1 and as version 2 give the same sections."""
+    for version in ("v1", "v2"):
+        shutil.copytree(FORMATS / f"drive-log-{version}", tmp_path / version / "course")
+        label_drives([tmp_path / version / "course"], tmp_path / f"ds-{version}", LabelConfig())
+    old, new = read_dataset(tmp_path / "ds-v1"), read_dataset(tmp_path / "ds-v2")
+    pd.testing.assert_frame_equal(new.sections, old.sections)
+    assert list(new.drives.status) == ["ok", "ok"]
 
 
 def test_drive_log_v1_labels_as_it_did(tmp_path: Path) -> None:
@@ -86,6 +113,18 @@ def test_memory_v1_reads() -> None:
     assert memory.window == 10
     assert memory.frame_shape == (6, 16, 24)
     assert len(memory) == 3
+    assert memory.gate is None  # taught before the progress gate: detection as the paper's
+
+
+def test_memory_v2_reads_its_gate() -> None:
+    """Version 2 adds the teach drive's progress track and the gate's configuration."""
+    memory = read_memory(FORMATS / "memory-v2" / "run0.npz")
+    assert memory.sequence == ("straight", "left", "straight")
+    assert memory.frame_shape == (6, 16, 24)
+    assert memory.gate is not None
+    assert memory.gate["open_frames"] == 40
+    assert memory.track is not None
+    assert memory.track.shape[0] == 54  # one feature row per frame of the teach drive
 
 
 def test_checkpoint_v1_reads() -> None:
