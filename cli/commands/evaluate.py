@@ -103,7 +103,7 @@ _METRIC = "The metric (SPEC §8; the defaults are the paper's)"
 # `MetricConfig`'s defaults, written out so `drivelog --help` need not import numpy (a test
 # checks that they agree).
 METRIC_DEFAULTS = {"end_frames": 15, "buffer_frames": 15, "trigger_frames": 5}
-GATE_OPEN_FRAMES = 40  # GateConfig().open_frames (drivelog.train.progress), kept import-free
+GATE_OPEN_FRAMES = 30  # GateConfig().open_frames (drivelog.train.progress), kept import-free
 
 DatasetOption = Annotated[
     Path | None,

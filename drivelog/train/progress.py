@@ -39,9 +39,11 @@ PROGRESS_FEATURES: Final = "seqslam-grey-32x16-patch8"  # what `progress_feature
 class GateConfig:
     """The progress gate's parameters (stored in the memory; the defaults are the recipe's)."""
 
-    open_frames: int = 40
-    """The gate opens when the aligned position is within this many taught frames of the end
-    (the metric's end and buffer are 30 frames; 10 more for the alignment's error)."""
+    open_frames: int = 30
+    """The gate opens when the aligned position is within this many taught frames of the end:
+    the metric's end and buffer (15 + 15 frames, SPEC §8), where a trigger starts to count as
+    on time. Measured on the small-car simulator (never-trained lab course, 6 pairs): 40 gave
+    0.43 and 3 of 6 passing, 30 gave 0.56 and 5 of 6; held-out laps 0.945 either way."""
     start_slack: int = 10
     """The alignment may begin on any of the taught section's first frames up to this one (a
     switch a little late starts the next section a little in)."""

@@ -101,8 +101,12 @@ def test_the_real_mcn_switches_where_the_closed_loop_replay_does(
     assert switched == expected
     assert len(switched) >= 1  # the centred model does switch
     assert all(-1.0 <= r.steering <= 1.0 for r in records)
-    probabilities = [r.probability for r in records if r.probability is not None]
+    # the model's p where the progress gate is open (0 where it is shut, issue 18)
+    probabilities = [r.probability for r in records if r.probability is not None and r.gate_open]
     assert 0.0 < min(probabilities) < 0.5 < max(probabilities) < 1.0
+    assert {
+        r.probability for r in records if r.gate_open is False and r.probability is not None
+    } <= {0.0}
 
 
 def test_an_ensemble_file_drives_the_navigator(

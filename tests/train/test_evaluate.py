@@ -168,7 +168,7 @@ def test_long_course_constant_one_by_hand(drive_log_factory: Callable[..., Path]
     assert result.ungated is None
 
 
-def test_the_progress_gate_shuts_p_until_40_taught_frames_before_the_end(
+def test_the_progress_gate_shuts_p_until_open_frames_before_the_end(
     drive_log_factory: Callable[..., Path],
 ) -> None:
     # the same course, taught and repeated on one drive: the alignment is exact, so the gate of
@@ -177,7 +177,9 @@ def test_the_progress_gate_shuts_p_until_40_taught_frames_before_the_end(
     # positive and run into E: 11 > 10 body frames -> still a failure.
     steering = steering_profile([("straight", 60), ("right", 40)])
     path = drive_log_factory(steering_norm=steering, width=84, height=47)
-    result = evaluate_one_shot(ConstantScorer(0.9), path, path, config=EvalConfig(gate="both"))
+    gate = GateConfig(open_frames=40)
+    config = EvalConfig(gate="both", teach_gate=gate)
+    result = evaluate_one_shot(ConstantScorer(0.9), path, path, config=config)
     p = result.predictions
     assert (p[9:19] == 0.0).all()
     assert p[19:] == pytest.approx(0.9)
@@ -185,7 +187,7 @@ def test_the_progress_gate_shuts_p_until_40_taught_frames_before_the_end(
     s0, _ = result.report.sections
     assert s0.body_accuracy == pytest.approx(155 / 210)
     assert s0.failure
-    assert result.gate == GateConfig().to_dict()
+    assert result.gate == gate.to_dict()
     # the replay switches where the gate lets 5 frames in a row through: frame 23 (gate open
     # from 19); entry 1's 40 taught frames are all within 40 of its end, so its gate is open
     # from the frame after that switch on: 24..28
@@ -195,6 +197,12 @@ def test_the_progress_gate_shuts_p_until_40_taught_frames_before_the_end(
     assert [s.switch_frame for s in result.ungated.closed_loop.switches] == [13, 18]
     off = evaluate_one_shot(ConstantScorer(0.9), path, path, config=EvalConfig(gate="off"))
     np.testing.assert_array_equal(result.ungated.predictions, off.predictions)
+    # the default gate opens 30 taught frames before the end (the metric's end and buffer):
+    # s0's body frames 9..28 all say "not yet", only frame 29 (weight 0) and E are positive
+    default = evaluate_one_shot(ConstantScorer(0.9), path, path)
+    assert (default.predictions[9:29] == 0.0).all()
+    assert default.predictions[29] == pytest.approx(0.9)
+    assert default.report.sections[0].body_accuracy == pytest.approx(1.0)
 
 
 def test_teach_from_a_memory_file_gives_the_same_result(
