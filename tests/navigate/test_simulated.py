@@ -49,7 +49,7 @@ def test_the_navigator_switches_at_the_simulators_section_ends(
     run = load_repeat_run(repeat, height=HEIGHT, width=WIDTH)
     # the label rule cuts the run where the simulator drove its sections
     assert [(str(s.direction), s.start, s.stop) for s in run.sections] == truth
-    memory = build_memory(teach, height=HEIGHT, width=WIDTH)
+    memory = build_memory(teach, height=HEIGHT, width=WIDTH, gate=None)  # the paper's rule
     oracle = OracleScorer(memory, run.frames, list(run.sections))
     navigator = Navigator(memory, oracle, load_steer_model(steer_checkpoint))
     records = [navigator.step(images, t) for images, t in camera]
@@ -58,6 +58,13 @@ def test_the_navigator_switches_at_the_simulators_section_ends(
     assert switched == [stop - 15 + 4 for _, _, stop in truth]
     loop = task_switches(switched, list(run.sections), MetricConfig())
     assert [s.timing for s in loop.switches] == [SwitchTiming.ON_TIME] * len(truth)
+    # with the default progress gate (issue 18) the switches stay on time (the alignment of
+    # the repeat with the teach run may open the gate a few frames into the end)
+    gated_memory = build_memory(teach, height=HEIGHT, width=WIDTH)
+    gated = Navigator(gated_memory, oracle, load_steer_model(steer_checkpoint))
+    gated_switched = [r.frame_index for r in (gated.step(i, t) for i, t in camera) if r.switched]
+    gated_loop = task_switches(gated_switched, list(run.sections), MetricConfig())
+    assert [s.timing for s in gated_loop.switches] == [SwitchTiming.ON_TIME] * len(truth)
     assert records[-1].stop
     tasks = [r.task for r in records]
     for direction, start, stop in truth[1:]:
