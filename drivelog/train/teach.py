@@ -216,6 +216,7 @@ def distinctiveness(
     gate: GateConfig | None,
     *,
     end_frames: int = 30,
+    alignment_slack: int = 15,
     offset: int = 0,
 ) -> list[dict[str, Any]]:
     """Per section: could ``scorer`` tell its end from the rest of the teach drive?
@@ -226,8 +227,10 @@ def distinctiveness(
     as teach frames (``offset`` + index in ``frames``). ``max_other`` is the
     highest such p and ``max_other_frame`` where; ``fires_elsewhere`` (and its first frame) says
     whether 5 consecutive such windows pass (p > 0.5): the end has a look-alike a trigger would
-    take. With the gate, only windows of the section itself where the gate would be open count
-    (``fires_in_gate``): ``distinct`` is the verdict under the memory's switching rule.
+    take. With the gate, only windows of the section itself where the gate could be open count
+    (``fires_in_gate``): from ``open_frames`` + ``alignment_slack`` frames before its end (the
+    alignment of a repeat drive can lead by about an end's length: 15 frames on the simulator)
+    to the end's buffer; ``distinct`` is the verdict under the memory's switching rule.
     """
     from drivelog.train.evaluate import embed_frames, frame_windows
     from drivelog.train.metric import true_runs
@@ -250,7 +253,7 @@ def distinctiveness(
         fires = [a for a, z in true_runs(above) if z - a >= TRIGGER_FRAMES]
         in_gate = np.zeros_like(other)
         if gate is not None:
-            opens = max(start, stop - 1 - gate.open_frames)
+            opens = max(start, stop - 1 - gate.open_frames - alignment_slack)
             in_gate = other & (last >= opens) & (last < stop)
         fires_gated = [a for a, z in true_runs(above & in_gate) if z - a >= TRIGGER_FRAMES]
         masked = np.where(other, p, -np.inf)

@@ -141,19 +141,26 @@ class EndOf:
 def test_distinctiveness_flags_an_end_that_a_window_elsewhere_passes() -> None:
     frames = np.zeros((100, 3, 4, 4), dtype=np.uint8)
     frames[:, :, 0, 0] = np.arange(100, dtype=np.uint8)[:, None]  # every frame its own mean
-    frames[20:26] = frames[59]  # 6 frames early in section 0 look like its end (frame 59)
+    frames[10:16] = frames[59]  # 6 frames early in section 0 look like its end (frame 59)
     ranges = [(0, 60), (60, 100)]
     ungated = distinctiveness(EndOf(), frames, ranges, None, offset=5)
     assert ungated[0]["fires_elsewhere"]
     assert not ungated[0]["distinct"]
     assert ungated[0]["max_other"] == 1.0
-    assert ungated[0]["max_other_frame"] == 25
-    assert ungated[0]["first_false_trigger_frame"] == 29  # frames 20..24 + offset 5
+    assert ungated[0]["max_other_frame"] == 15
+    assert ungated[0]["first_false_trigger_frame"] == 19  # frames 10..14 + offset 5
     assert not ungated[1]["fires_elsewhere"]
     assert ungated[1]["distinct"]
+    # the gate (30 frames, 15 more for the alignment's error) shuts until frame 14: 2 frames
     gated = distinctiveness(EndOf(), frames, ranges, GateConfig(open_frames=30))
     assert not gated[0]["fires_in_gate"]
     assert gated[0]["distinct"]
+    # a look-alike at 20..25 is where a repeat's gate may already be open
+    frames[10:16] = frames[9]
+    frames[20:26] = frames[59]
+    near = distinctiveness(EndOf(), frames, ranges, GateConfig(open_frames=30))
+    assert near[0]["fires_in_gate"]
+    assert not near[0]["distinct"]
 
 
 def test_teach_with_a_detector_stores_the_report(teach_run: Path) -> None:
