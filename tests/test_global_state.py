@@ -113,7 +113,15 @@ def test_a_renderer_leaves_opencvs_threads_and_plots_leave_matplotlibs_backend(
         steering = np.concatenate([np.zeros(60), np.full(40, -100.0), np.zeros(60)])
         plot_sections(steering, split_run(steering, LabelConfig()), tmp / "a.png")
         print(mpl.get_backend(), (tmp / "a.png").read_bytes()[:4] == b"\\x89PNG")
+
+        from drivelog.train.training import plot_training_curve
+
+        log = [{"kind": "step", "step": 1, "loss": 0.7}]
+        log.append({"kind": "epoch", "step": 1, "train_loss": 0.7, "val_loss": 0.6,
+                    "val_accuracy": 0.5, "val_auroc": 0.5})
+        plot_training_curve(tmp / "curve.png", log)
+        print(mpl.get_backend(), (tmp / "curve.png").read_bytes()[:4] == b"\\x89PNG")
         """,
         tmp_path,
     )
-    assert lines == ["3", "svg", "True"]
+    assert lines == ["3", "svg", "True", "svg", "True"]

@@ -1235,14 +1235,14 @@ def curve_figure(
     training loss (each logged step and each epoch's mean; y label ``loss``); yields (left axes,
     right axes, the log's epoch records) for the caller to draw the rest; then every panel gets
     a grid and a legend."""
-    import matplotlib as mpl
-
-    mpl.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.backends.backend_agg import FigureCanvasAgg  # the backend stays the caller's
+    from matplotlib.figure import Figure
 
     steps = [r for r in log if r["kind"] == "step"]
     epochs = [r for r in log if r["kind"] == "epoch"]
-    figure, (left, right) = plt.subplots(1, 2, figsize=(10, 4), constrained_layout=True)
+    figure = Figure(figsize=(10, 4), constrained_layout=True)
+    FigureCanvasAgg(figure)
+    left, right = figure.subplots(1, 2)
     try:
         if steps:
             left.plot([r["step"] for r in steps], [r["loss"] for r in steps], label="train (steps)")
@@ -1261,7 +1261,7 @@ def curve_figure(
         with atomic_path(path) as tmp:
             figure.savefig(tmp, format="png", dpi=100, metadata={"Software": None})
     finally:
-        plt.close(figure)
+        figure.clear()
 
 
 def plot_training_curve(path: Path, log: list[dict[str, Any]]) -> None:
