@@ -57,6 +57,7 @@ OPTIONAL_EXTRAS: Final = {
     "onnxruntime": "car",
     "h5py": "hdf5",
     "ray": "ray",
+    "matplotlib": "plots",
 }
 
 

@@ -99,10 +99,12 @@ def test_every_imported_package_is_declared() -> None:
 
 
 def test_ingest_label_and_pairs_run_without_torch(tmp_path: Path) -> None:
+    """Neither torch nor matplotlib (the `train` and `plots` extras): ingest, label and pairs
+    work; train is one line naming its extra."""
     done = _python(
         f"""
         import sys
-        for name in ("torch", "onnx", "onnxruntime", "safetensors"):
+        for name in ("torch", "onnx", "onnxruntime", "safetensors", "matplotlib"):
             sys.modules[name] = None  # not installed
         from pathlib import Path
         from typer.testing import CliRunner
@@ -133,3 +135,42 @@ def test_ingest_label_and_pairs_run_without_torch(tmp_path: Path) -> None:
     assert lines[3].startswith("train 1")  # no traceback: a line naming the extra
     assert "pip install 'drivelog[train]'" in lines[3]
     assert lines[4] == "False"
+
+
+def test_pictures_need_the_plots_extra(tmp_path: Path) -> None:
+    """Without matplotlib `drivelog laps` cuts the laps and says it drew no picture (exit 0);
+    `drivelog plot sections` is one line naming the `plots` extra."""
+    tub = REPO / "tests" / "fixtures" / "real" / "donkey-room-4passes"
+    done = _python(
+        f"""
+        import sys
+        sys.modules["matplotlib"] = None  # not installed
+        from pathlib import Path
+        from typer.testing import CliRunner
+        from cli.app import app
+        root = Path({str(tmp_path)!r})
+        runner = CliRunner()
+        for args in (
+            ["ingest", {str(tub)!r}, "-o", str(root / "logs"), "--course", "room", "--run", "s",
+             "-q"],
+            ["laps", str(root / "logs" / "room" / "s.mcap"), "-o", str(root / "laps"),
+             "--start-frame", "0"],
+            ["plot", "sections", str(root / "logs" / "room" / "s.mcap"), "-o", str(root / "p.png")],
+        ):
+            result = runner.invoke(app, args)
+            print(args[0], result.exit_code, result.output.strip().splitlines()[-1:])
+        print(sorted(p.suffix for p in (root / "laps").iterdir()))
+        """,
+        cwd=REPO,
+    )
+    assert done.returncode == 0, done.stderr
+    lines = done.stdout.splitlines()
+    assert lines[0].split()[:2] == ["ingest", "3"]  # the real tub's warning
+    assert lines[1].startswith("laps 0"), lines[1]
+    assert "no picture" in lines[1]
+    assert "drivelog[plots]" in lines[1]
+    assert lines[2].startswith("plot 1"), lines[2]
+    assert "pip install 'drivelog[plots]'" in lines[2]
+    assert ".png" not in lines[3]
+    assert ".json" in lines[3]
+    assert not (tmp_path / "p.png").exists()

@@ -24,6 +24,7 @@ session whose report exists is cut (a re-run skips it unless ``overwrite``).
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
 import io
 import math
 from dataclasses import dataclass
@@ -272,7 +273,7 @@ class LapsResult:
 
     report: dict[str, Any]
     report_path: Path
-    plot_path: Path
+    plot_path: Path | None  # None: matplotlib (`drivelog[plots]`) is not installed
     lap_files: tuple[Path, ...]
     skipped: bool = False
 
@@ -307,7 +308,12 @@ class LapsResult:
             f"{part['stop_frame']} ({_duration(part)}), left out"
             for part in report["partial"]
         )
-        lines.append(f"report {self.report_path}, picture {self.plot_path}")
+        picture = (
+            f"picture {self.plot_path}"
+            if self.plot_path is not None
+            else "no picture (drawing laps.png needs matplotlib: pip install 'drivelog[plots]')"
+        )
+        lines.append(f"report {self.report_path}, {picture}")
         return lines
 
 
@@ -564,7 +570,7 @@ def cut_session(
             return LapsResult(
                 report=report,
                 report_path=receipt,
-                plot_path=picture,
+                plot_path=picture if picture.exists() else None,
                 lap_files=tuple(_old_lap_files(out_dir, receipt)),
                 skipped=True,
             )
@@ -605,11 +611,16 @@ def cut_session(
             files=files,
         )
         views = _start_views(reader, [lap.start for lap in complete], config)
-    plot_laps(cut, report, views, picture, times_ns=times_ns)
+    drawn: Path | None = None
+    if importlib.util.find_spec("matplotlib") is not None:  # the `plots` extra
+        plot_laps(cut, report, views, picture, times_ns=times_ns)
+        drawn = picture
+    else:  # a picture of an earlier cut would not show these laps
+        picture.unlink(missing_ok=True)
     for path in stale:
         path.unlink(missing_ok=True)
     write_json_atomic(receipt, report)
-    return LapsResult(report=report, report_path=receipt, plot_path=picture, lap_files=tuple(files))
+    return LapsResult(report=report, report_path=receipt, plot_path=drawn, lap_files=tuple(files))
 
 
 def run_laps(
