@@ -45,41 +45,28 @@ def _quiet_worker() -> None:
 def _run_local(
     units: Sequence[FrameUnit], jobs: int, task: ProgressTask
 ) -> list[list[ShardRecord]]:
-    results: list[list[ShardRecord] | None] = [None] * len(units)
     if jobs <= 1 or len(units) <= 1:
-        for k, unit in enumerate(units):
-            results[k] = process_frame_unit(unit)
+        results = []
+        for unit in units:
+            results.append(process_frame_unit(unit))
             task.advance(unit.stop_frame - unit.start_frame)
-    else:
-        import multiprocessing
-        from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+        return results
+    from drivelog.process_pool import run_pool
 
-        context = multiprocessing.get_context("forkserver")
-        # workers fork from a server that imported the worker's modules once (fast start)
-        context.set_forkserver_preload(["drivelog.pairs.frames"])
-        with ProcessPoolExecutor(
-            max_workers=jobs, mp_context=context, initializer=_quiet_worker
-        ) as pool:
-            pending: dict[Future[list[ShardRecord]], int] = {}
-            queue = iter(enumerate(units))
-            try:
-                for k, unit in queue:  # keep at most 2 units a worker in flight: bounded memory
-                    pending[pool.submit(process_frame_unit, unit)] = k
-                    if len(pending) >= 2 * jobs:
-                        break
-                while pending:
-                    done, _ = wait(pending, return_when=FIRST_COMPLETED)
-                    for future in done:
-                        k = pending.pop(future)
-                        results[k] = future.result()
-                        task.advance(units[k].stop_frame - units[k].start_frame)
-                        nxt = next(queue, None)
-                        if nxt is not None:
-                            pending[pool.submit(process_frame_unit, nxt[1])] = nxt[0]
-            except BaseException:
-                pool.shutdown(wait=True, cancel_futures=True)
-                raise
-    return [r for r in results if r is not None]
+    def taken(k: int, _: list[ShardRecord]) -> None:
+        task.advance(units[k].stop_frame - units[k].start_frame)
+
+    # workers fork from a server that imported the worker's modules once (fast start); at most
+    # 2 units a worker in flight: bounded memory
+    return run_pool(
+        process_frame_unit,
+        [(unit,) for unit in units],
+        jobs=jobs,
+        start="forkserver",
+        preload=["drivelog.pairs.frames"],
+        initializer=_quiet_worker,
+        on_result=taken,
+    )
 
 
 def _visible(paths: list[str]) -> tuple[str, list[str]]:

@@ -13,8 +13,6 @@ variation. Same config => byte-identical files, whatever ``jobs`` is.
 
 from __future__ import annotations
 
-import multiprocessing
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Final
@@ -469,39 +467,27 @@ def _run_pool(
     import queue as queue_module
     from concurrent.futures.process import BrokenProcessPool
 
-    context = multiprocessing.get_context("spawn")
+    from drivelog.process_pool import pool_context, run_pool
+
+    context = pool_context("spawn")
     queue = context.Queue()
-    results: dict[int, RunResult] = {}
-    with ProcessPoolExecutor(
-        max_workers=min(jobs, len(tasks)),
-        mp_context=context,
-        initializer=_init_worker,
-        initargs=(queue,),
-    ) as pool:
-        futures: dict[Future[RunResult], int] = {
-            pool.submit(_worker, out_dir, config, course, r, preview): k
-            for k, (course, r) in enumerate(tasks)
-        }
-        pending = set(futures)
-        try:
-            while pending:
-                done, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
-                _drain(queue, advance, queue_module)
-                for future in done:
-                    try:
-                        results[futures[future]] = future.result()
-                    except BrokenProcessPool as err:
-                        raise SimulateError(
-                            "a simulator worker process died; run with -j 1 to see why (from "
-                            "a Python script, simulate_fleet(jobs > 1) needs the script's code "
-                            "under `if __name__ == '__main__':`)"
-                        ) from err
-        except BaseException:
-            for future in pending:
-                future.cancel()
-            raise
-        _drain(queue, advance, queue_module)
-    return [results[k] for k in range(len(tasks))]
+    try:
+        return run_pool(
+            _worker,
+            [(out_dir, config, course, r, preview) for course, r in tasks],
+            jobs=jobs,
+            context=context,
+            initializer=_init_worker,
+            initargs=(queue,),
+            poll_s=0.2,
+            on_poll=lambda: _drain(queue, advance, queue_module),
+        )
+    except BrokenProcessPool as err:
+        raise SimulateError(
+            "a simulator worker process died; run with -j 1 to see why (from "
+            "a Python script, simulate_fleet(jobs > 1) needs the script's code "
+            "under `if __name__ == '__main__':`)"
+        ) from err
 
 
 def _drain(queue: Any, advance: Callable[[float], None], queue_module: Any) -> None:
