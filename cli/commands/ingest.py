@@ -353,7 +353,7 @@ def info_command(
     ] = False,
 ) -> None:
     from drivelog.errors import DrivelogError
-    from drivelog.inspect.info import describe_drive_log
+    from drivelog.examine.info import describe_drive_log
 
     from ..progress import stdout
 
@@ -488,7 +488,7 @@ def doctor_command(
         bool, typer.Option("--deep", help="Also decode every image (slower: ~1,000 images/s).")
     ] = False,
 ) -> None:
-    from drivelog.inspect.doctor import NOTE, check_drive_log, exit_code
+    from drivelog.examine.doctor import NOTE, check_drive_log, exit_code
 
     every = []
     for path in files:

@@ -385,3 +385,8 @@ class Control:
                 "control_time_ns": self.control_time_ns,
             }
         ).encode()
+
+
+# A step between two frames longer than this many frame periods is a gap (ingest's
+# sync counts them, `drivelog info` and `drivelog doctor` report them).
+GAP_OF_PERIOD: Final = 1.5

@@ -26,7 +26,6 @@ from drivelog import __version__
 from drivelog.allocator import keep_freed_memory
 from drivelog.contracts.drive_log import UNIT_CALIBRATION
 from drivelog.errors import DrivelogError, IngestError
-from drivelog.ingest.detect import detect_format, discover_sources
 from drivelog.ingest.frames import FrameChecker
 from drivelog.ingest.locking import (
     LOCK_SUFFIX,
@@ -50,6 +49,7 @@ from drivelog.ingest.runs import RunOutput, RunWriter, StagedRun
 from drivelog.ingest.source import ControlSample, ImageSample
 from drivelog.ingest.sources import open_source
 from drivelog.ingest.sync import CORRUPT, LATE, NO_CONTROL, UNMATCHED, Synchroniser
+from drivelog.io.detect import detect_format, discover_sources
 from drivelog.io.paths import remove_tree
 from drivelog.progress import NULL_PROGRESS
 

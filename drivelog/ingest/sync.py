@@ -27,11 +27,12 @@ from typing import TYPE_CHECKING, Any, Final, NamedTuple
 
 import numpy as np
 
+from drivelog.contracts.drive_log import GAP_OF_PERIOD
+
 if TYPE_CHECKING:
     from collections.abc import Sequence
 
 TOLERANCE_OF_PERIOD: Final = 0.5
-GAP_OF_PERIOD: Final = 1.5
 DEFAULT_PERIOD_NS: Final = round(1e9 / 30)  # when a source has too few frames to measure one
 WARMUP_FRAMES: Final = 16  # reference images used to estimate the frame period
 

@@ -461,7 +461,7 @@ class DriveLogReader:
         except (McapError, ValueError, OSError, EOFError, struct.error) as err:
             # struct.error: a file shorter than the MCAP magic (the mcap reader unpacks it raw)
             self._stream.close()
-            from drivelog.ingest.detect import not_an_mcap
+            from drivelog.io.detect import not_an_mcap
 
             what = not_an_mcap(self.path)
             if what is not None:

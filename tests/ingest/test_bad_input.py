@@ -13,8 +13,8 @@ from typer.testing import CliRunner
 
 from cli.app import app
 from drivelog.contracts.drive_log import UNIT_CALIBRATION
+from drivelog.examine.info import describe_drive_log
 from drivelog.ingest import IngestConfig, ingest_sources
-from drivelog.inspect.info import describe_drive_log
 from tests.ingest import recordings as rec
 
 UNIT = "--calibration=-1,0,1"

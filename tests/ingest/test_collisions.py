@@ -13,8 +13,8 @@ import pytest
 from typer.testing import CliRunner
 
 from cli.app import app
+from drivelog.examine.info import describe_drive_log
 from drivelog.ingest.naming import sanitise_id, source_ids
-from drivelog.inspect.info import describe_drive_log
 from drivelog.io.paths import NAME_PATTERN
 from tests.ingest import recordings as rec
 

@@ -132,7 +132,7 @@ def test_a_control_table_that_disagrees_with_control_is_named_by_doctor(
 ) -> None:
     """Doctor compares the table with the /control messages: a table whose values differ (here
     the steering of one frame, written under a valid CRC) is an error naming the first frame."""
-    from drivelog.inspect.doctor import ERROR, check_drive_log
+    from drivelog.examine.doctor import ERROR, check_drive_log
 
     assert check_drive_log(stereo) == []
     path = rewrite(stereo, tmp_path / "lying.mcap", lie_at=7)
@@ -142,7 +142,7 @@ def test_a_control_table_that_disagrees_with_control_is_named_by_doctor(
 
 
 def test_doctor_notes_a_version_1_drive_log_has_no_table() -> None:
-    from drivelog.inspect.doctor import NOTE, check_drive_log, exit_code
+    from drivelog.examine.doctor import NOTE, check_drive_log, exit_code
 
     problems = check_drive_log(V1)
     assert [(p.severity, p.check) for p in problems] == [(NOTE, "controls")]

@@ -26,7 +26,7 @@ ADAPTERS: Final = {
 
 
 def open_source(path: Path, fmt: str, config: IngestConfig) -> Source:
-    """Open ``path`` as a ``fmt`` recording (see `drivelog.ingest.detect` for the names)."""
+    """Open ``path`` as a ``fmt`` recording (see `drivelog.io.detect` for the names)."""
     if fmt not in ADAPTERS:
         raise IngestError(
             f"{path}: unknown source format {fmt!r}; use one of {', '.join(ADAPTERS)}"

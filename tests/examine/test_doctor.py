@@ -15,8 +15,8 @@ from typer.testing import CliRunner
 from cli.app import app
 from drivelog.contracts.drive_log import METADATA_NAME, DriveLogMeta
 from drivelog.errors import DriveLogFileError
-from drivelog.inspect.doctor import ERROR, WARNING, check_drive_log, exit_code
-from drivelog.inspect.info import describe_drive_log
+from drivelog.examine.doctor import ERROR, WARNING, check_drive_log, exit_code
+from drivelog.examine.info import describe_drive_log
 from drivelog.io.drive_log import CameraImage, DriveLogWriter
 from drivelog.io.images import encode_jpeg
 from tests.factories import PWM, make_drive_log, synthetic_image

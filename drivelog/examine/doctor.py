@@ -43,8 +43,8 @@ from drivelog.contracts.drive_log import (
     image_topic,
 )
 from drivelog.errors import DriveLogFileError
-from drivelog.inspect.info import frame_rate, gaps, nominal_period_ns, stereo_offsets_ns
-from drivelog.inspect.scan import LABELS, DriveLogScan, scan_drive_log
+from drivelog.examine.info import frame_rate, gaps, nominal_period_ns, stereo_offsets_ns
+from drivelog.examine.scan import LABELS, DriveLogScan, scan_drive_log
 
 if TYPE_CHECKING:
     from drivelog.contracts.drive_log import DriveLogMeta

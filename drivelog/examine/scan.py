@@ -34,7 +34,7 @@ from drivelog.contracts.drive_log import (
     image_topic,
 )
 from drivelog.errors import ContractError, DriveLogFileError
-from drivelog.ingest.detect import not_an_mcap
+from drivelog.io.detect import not_an_mcap
 from drivelog.io.drive_log import control_table_index, read_control_table
 from drivelog.io.mcap_stream import (
     DamageError,

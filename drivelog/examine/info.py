@@ -19,9 +19,9 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from drivelog.contracts.drive_log import GAP_OF_PERIOD
 from drivelog.errors import DriveLogFileError
-from drivelog.ingest.sync import GAP_OF_PERIOD
-from drivelog.inspect.scan import DRIVE_LOG, LABELS, DriveLogScan, scan_drive_log
+from drivelog.examine.scan import DRIVE_LOG, LABELS, DriveLogScan, scan_drive_log
 
 if TYPE_CHECKING:
     from drivelog.contracts.drive_log import DriveLogMeta
