@@ -9,10 +9,11 @@
 - `drivelog.label.plots`: `plot_sections`, `plot_course`.
 """
 
+from drivelog.contracts.sections import Section
 from drivelog.label.build import LabelResult, RunLabel, find_drive_logs, label_drives
 from drivelog.label.config import Calibration, LabelConfig, Rule, course_label_config
-from drivelog.label.split import RunSplit, split_run, split_run_report
-from drivelog.label.splitter import Section, label_frames, split_sections
+from drivelog.label.run_sections import RunSplit, split_run, split_run_report
+from drivelog.label.threshold_rule import label_frames, split_sections
 
 __all__ = [
     "Calibration",

@@ -35,6 +35,7 @@ import numpy as np
 from drivelog.config_dict import enum_choice
 from drivelog.contracts.dataset import DATASET_FORMAT, INFO_PATH, Direction, Role, RunStatus
 from drivelog.contracts.overrides import OVERRIDES_PATH
+from drivelog.contracts.sections import Section, labels_from_sections, sections_from_labels
 from drivelog.errors import LabelError
 from drivelog.io.atomic import atomic_path, sha256_file
 from drivelog.label.calibration import MIN_FULL_LOCK_NORM, full_lock_norm
@@ -55,8 +56,7 @@ from drivelog.label.overrides import (
     read_overrides,
 )
 from drivelog.label.refine import EndClip, EndShift, clip_range, refine_boundary
-from drivelog.label.split import split_run_report
-from drivelog.label.splitter import Section, labels_from_sections, sections_from_labels
+from drivelog.label.run_sections import split_run_report
 from drivelog.progress import NULL_PROGRESS, Progress
 
 if TYPE_CHECKING:

@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from drivelog.contracts.dataset import Direction
-from drivelog.label.splitter import DIRECTION_CODE, Section, labels_from_sections
+from drivelog.contracts.sections import DIRECTION_CODE, Section, labels_from_sections
 
 if TYPE_CHECKING:
     from collections.abc import Mapping, Sequence

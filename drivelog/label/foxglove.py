@@ -30,8 +30,8 @@ from typing import TYPE_CHECKING, Any, Final
 
 from drivelog import __version__
 from drivelog.contracts.dataset import Role
+from drivelog.contracts.sections import DIRECTION_CODE
 from drivelog.io.atomic import atomic_open
-from drivelog.label.splitter import DIRECTION_CODE
 
 if TYPE_CHECKING:
     from pathlib import Path
@@ -39,8 +39,8 @@ if TYPE_CHECKING:
     import numpy as np
 
     from drivelog.contracts.dataset import RunStatus
+    from drivelog.contracts.sections import Section
     from drivelog.label.config import LabelConfig
-    from drivelog.label.splitter import Section
 
 LABELS_TOPIC: Final = "/labels"
 SECTIONS_TOPIC: Final = "/labels/sections"

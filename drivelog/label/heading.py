@@ -46,9 +46,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from drivelog.contracts.sections import LEFT_CODE, RIGHT_CODE, STRAIGHT_CODE, runs
 from drivelog.errors import LabelError
 from drivelog.label.options import smooth_steering
-from drivelog.label.splitter import LEFT_CODE, RIGHT_CODE, STRAIGHT_CODE, runs
 
 _FULL_LOCK = 100.0
 _MAX_SPEED_RATIO = 2.0

@@ -1,7 +1,7 @@
 """The named options on top of SPEC §2's rule: smoothing, merging gaps, a minimum section length.
 
 Pure functions over arrays: per-frame steering in, per-frame direction codes (int8: 0 straight,
--1 left, +1 right, see `drivelog.label.splitter`) in and out. All of them are symmetric under
+-1 left, +1 right, see `drivelog.label.threshold_rule`) in and out. All of them are symmetric under
 negating the steering (left and right swap, nothing else changes).
 """
 
@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from drivelog.label.splitter import STRAIGHT_CODE, Section, runs
+from drivelog.contracts.sections import STRAIGHT_CODE, Section, runs
 
 
 def smooth_steering(steering_norm: np.ndarray, frames: int) -> np.ndarray:

@@ -26,8 +26,8 @@ from drivelog.contracts.overrides import (
     OverridesError,
     SectionSpan,
 )
+from drivelog.contracts.sections import Section
 from drivelog.io.atomic import atomic_open
-from drivelog.label.splitter import Section
 
 if TYPE_CHECKING:
     from collections.abc import Mapping, Sequence

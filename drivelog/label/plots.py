@@ -25,12 +25,12 @@ from typing import TYPE_CHECKING, Any, Final
 import numpy as np
 
 from drivelog.contracts.dataset import Direction, RunStatus
+from drivelog.contracts.sections import Section
 from drivelog.errors import LabelError
 from drivelog.io.atomic import atomic_open
 from drivelog.io.dataset import Dataset, read_dataset
 from drivelog.label.config import LabelConfig, Rule, course_label_config
 from drivelog.label.options import smooth_steering
-from drivelog.label.splitter import Section
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -143,8 +143,8 @@ def plot_sections(
 ) -> Path:
     """Draw one run's split (see the module docstring) and write it as a PNG to ``out_path``.
 
-    ``heading`` is the heading rule's trace (`drivelog.label.split.RunSplit.heading`); with it
-    the figure shows the heading rate and a heading panel below.
+    ``heading`` is the heading rule's trace (`drivelog.label.run_sections.RunSplit.heading`); with
+    it the figure shows the heading rate and a heading panel below.
     """
     config = config or LabelConfig()
     steering = np.asarray(steering_norm, dtype=np.float64)
@@ -236,7 +236,7 @@ def plot_run(
     from drivelog.io.drive_log import DriveLogReader
     from drivelog.label.consistency import format_sequence, sequence_of
     from drivelog.label.heading import heading_labels
-    from drivelog.label.split import heading_params, split_run_report
+    from drivelog.label.run_sections import heading_params, split_run_report
 
     with DriveLogReader(drive_log) as reader:
         meta = reader.meta
@@ -292,7 +292,7 @@ def _heading_rate(
 ) -> np.ndarray:
     """The heading rate the heading rule saw for one run of the dataset (its stored steering)."""
     from drivelog.label.heading import heading_labels
-    from drivelog.label.split import heading_params
+    from drivelog.label.run_sections import heading_params
 
     course = dataset.info.get("courses", {}).get(course_id, {})
     _labels, trace = heading_labels(

@@ -58,7 +58,7 @@ from drivelog.train.sections import SectionSource
 if TYPE_CHECKING:
     from collections.abc import Iterator
 
-    from drivelog.label.splitter import Section
+    from drivelog.contracts.sections import Section
 
 COMMAND_TOPIC: Final = "/navigator/command"
 STATE_TOPIC: Final = "/navigator/state"

@@ -34,11 +34,11 @@ from typing import Any, Final, Literal, get_args
 
 import numpy as np
 
+from drivelog.contracts.sections import Section
 from drivelog.contracts.shards import DEFAULT_HEIGHT, DEFAULT_WIDTH
 from drivelog.errors import EvalError
 from drivelog.io.drive_log import DriveLogReader, read_model_frames
 from drivelog.io.memory import Memory, read_memory
-from drivelog.label.splitter import Section
 from drivelog.progress import NULL_PROGRESS, Progress
 from drivelog.train.channels import (
     channel_mismatch,

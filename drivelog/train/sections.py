@@ -29,9 +29,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from drivelog.contracts.dataset import DRIVES_COLUMNS, DRIVES_PATH, SECTIONS_COLUMNS, SECTIONS_PATH
+from drivelog.contracts.sections import Section
 from drivelog.errors import EvalError, LabelError
 from drivelog.label.config import LabelConfig
-from drivelog.label.splitter import Section
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -271,7 +271,7 @@ class SectionSource:
     def sections_of(self, drive_log: Path) -> DriveSections:
         """The sections of one drive log, and where they came from."""
         from drivelog.io.drive_log import DriveLogReader
-        from drivelog.label.split import split_run
+        from drivelog.label.run_sections import split_run
 
         drive_log = Path(drive_log)
         with DriveLogReader(drive_log) as reader:

@@ -24,6 +24,7 @@ import numpy as np
 from drivelog import __version__
 from drivelog.contracts.dataset import INFO_PATH
 from drivelog.contracts.memory import MEMORY_FORMAT, MEMORY_FORMAT_VERSION
+from drivelog.contracts.sections import Section
 from drivelog.contracts.shards import (
     DEFAULT_HEIGHT,
     DEFAULT_WIDTH,
@@ -36,7 +37,6 @@ from drivelog.io.atomic import sha256_file
 from drivelog.io.drive_log import DriveLogReader, read_model_frames
 from drivelog.io.memory import Memory, write_memory
 from drivelog.label.config import LabelConfig
-from drivelog.label.splitter import Section
 from drivelog.progress import NULL_PROGRESS, Progress
 from drivelog.train.channels import channel_mismatch, drive_channels
 from drivelog.train.progress import PROGRESS_FEATURES, GateConfig, progress_features

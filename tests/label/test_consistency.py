@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from drivelog.contracts.dataset import Direction
+from drivelog.contracts.sections import Section, sections_from_labels
 from drivelog.label.consistency import (
     align_sections,
     edit_distance,
@@ -10,7 +11,6 @@ from drivelog.label.consistency import (
     majority_sequence,
     sequence_of,
 )
-from drivelog.label.splitter import Section, sections_from_labels
 
 S, L, R = Direction.STRAIGHT, Direction.LEFT, Direction.RIGHT
 

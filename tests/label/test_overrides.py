@@ -17,6 +17,7 @@ from drivelog.contracts.overrides import (
     OverridesError,
     RunOverride,
 )
+from drivelog.contracts.sections import Section
 from drivelog.label import LabelConfig, label_drives
 from drivelog.label.overrides import (
     merge_sections,
@@ -28,7 +29,6 @@ from drivelog.label.overrides import (
     split_section,
     write_overrides,
 )
-from drivelog.label.splitter import Section
 from tests.label.conftest import write_course
 
 if TYPE_CHECKING:

@@ -11,9 +11,9 @@ from typer.testing import CliRunner
 
 from cli.app import app
 from drivelog.contracts.dataset import RunStatus
+from drivelog.contracts.sections import labels_from_sections, sections_from_labels
 from drivelog.io.drive_log import DriveLogReader
 from drivelog.label import LabelConfig, Rule, label_drives, split_run
-from drivelog.label.splitter import labels_from_sections, sections_from_labels
 
 if TYPE_CHECKING:
     from pathlib import Path

@@ -17,10 +17,10 @@ import numpy as np
 import pytest
 import torch
 
+from drivelog.contracts.sections import Section
 from drivelog.io.drive_log import read_model_frames
 from drivelog.io.memory import Memory
 from drivelog.label import LabelConfig, label_drives
-from drivelog.label.splitter import Section
 from drivelog.navigate.config import SteerModelConfig
 from drivelog.navigate.steer_checkpoint import save_steer_checkpoint
 from drivelog.navigate.steer_model import build_steer_model

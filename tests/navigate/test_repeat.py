@@ -11,9 +11,9 @@ import pytest
 from mcap.reader import make_reader
 
 from drivelog.contracts.drive_log import CONTROL_TOPIC, image_topic
+from drivelog.contracts.sections import Section
 from drivelog.errors import NavigateError
 from drivelog.io.drive_log import DriveLogReader
-from drivelog.label.splitter import Section
 from drivelog.navigate.repeat import (
     COMMAND_TOPIC,
     REPEAT_METADATA_NAME,

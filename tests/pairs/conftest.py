@@ -1,7 +1,7 @@
 """Labelled test datasets for the pairs stage, built directly (real drive logs, real Parquet).
 
 `build_dataset` writes drive logs with `tests.factories.make_drive_log`, splits their steering
-with `drivelog.label.splitter.split_sections` and writes the tables with
+with `drivelog.label.threshold_rule.split_sections` and writes the tables with
 `drivelog.io.dataset.write_dataset`, exactly in the layout `drivelog label` writes.
 """
 
@@ -22,7 +22,7 @@ from drivelog.io.atomic import sha256_file
 from drivelog.io.dataset import write_dataset
 from drivelog.io.drive_log import CameraImage, DriveLogWriter
 from drivelog.io.images import encode_jpeg
-from drivelog.label.splitter import split_sections
+from drivelog.label.threshold_rule import split_sections
 from drivelog.pairs import PairsConfig, build_pairs
 from tests.factories import PWM, make_drive_log, steering_profile, synthetic_image
 

@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from drivelog.label.splitter import split_sections
+from drivelog.label.threshold_rule import split_sections
 from drivelog.simulate import WORLDS, Perturbations, SimConfig, Variation, plan_courses, plan_run
 from drivelog.simulate.drive import KAPPA_MAX, PWM
 from drivelog.simulate.layout import CELL_M, carve

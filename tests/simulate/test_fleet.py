@@ -19,7 +19,7 @@ from drivelog.contracts.drive_log import (
 )
 from drivelog.errors import SimulateError
 from drivelog.io.drive_log import DriveLogReader, read_model_frames
-from drivelog.label.splitter import split_sections
+from drivelog.label.threshold_rule import split_sections
 from drivelog.simulate import Lighting, Perturbations, SimConfig, simulate_fleet
 from drivelog.simulate.drive import PWM
 from drivelog.simulate.fleet import MANIFEST

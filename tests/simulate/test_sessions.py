@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from drivelog.errors import SimulateError
-from drivelog.label.splitter import split_sections
+from drivelog.label.threshold_rule import split_sections
 from drivelog.simulate import SimConfig, plan_courses, plan_run
 from drivelog.simulate.config import LATER_FIELDS, SteeringStyle
 from drivelog.simulate.drive import RunPlan

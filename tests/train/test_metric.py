@@ -16,8 +16,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from drivelog.contracts.dataset import Direction
+from drivelog.contracts.sections import Section
 from drivelog.errors import EvalError
-from drivelog.label.splitter import Section
 from drivelog.train.metric import MetricConfig, score_one_shot
 
 

@@ -5,7 +5,7 @@ rule), merging, minimum length.
 sections (teach, eval and the navigator read the `LabelConfig` back from a dataset's
 ``meta/info.json`` with `drivelog.label.config.course_label_config`); `split_run_report`
 returns the same sections plus what each option did. With the default config both are exactly
-`drivelog.label.splitter.split_sections`.
+`drivelog.label.threshold_rule.split_sections`.
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from drivelog.contracts.sections import Section, sections_from_labels
 from drivelog.label.calibration import MIN_FULL_LOCK_NORM, full_lock_norm, rescale_to_full_lock
 from drivelog.label.config import Calibration, LabelConfig, Rule
 from drivelog.label.heading import HeadingParams, HeadingTrace, heading_labels
@@ -23,7 +24,7 @@ from drivelog.label.options import (
     merge_turn_gaps,
     smooth_steering,
 )
-from drivelog.label.splitter import Section, label_frames, sections_from_labels
+from drivelog.label.threshold_rule import label_frames
 
 
 @dataclass(frozen=True, slots=True)

@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from drivelog.contracts.dataset import Direction
+from drivelog.contracts.sections import labels_from_sections, sections_from_labels
 from drivelog.errors import LabelError
 from drivelog.label import (
     Calibration,
@@ -22,7 +23,6 @@ from drivelog.label import (
 )
 from drivelog.label.calibration import full_lock_norm, rescale_to_full_lock
 from drivelog.label.options import absorb_short_sections, merge_turn_gaps, smooth_steering
-from drivelog.label.splitter import labels_from_sections, sections_from_labels
 from tests.factories import steering_profile
 
 S, L, R = Direction.STRAIGHT, Direction.LEFT, Direction.RIGHT

@@ -11,8 +11,9 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from drivelog.contracts.dataset import Direction
+from drivelog.contracts.sections import Section
 from drivelog.errors import LabelError
-from drivelog.label.splitter import Section, label_frames, split_sections
+from drivelog.label.threshold_rule import label_frames, split_sections
 
 S, L, R = Direction.STRAIGHT, Direction.LEFT, Direction.RIGHT
 
