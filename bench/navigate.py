@@ -37,16 +37,16 @@ def main() -> None:
     import torch
 
     from drivelog.contracts.dataset import Direction
+    from drivelog.evaluate.stream import StreamingDetector
     from drivelog.io.drive_log import DriveLogReader
     from drivelog.io.images import frame_to_model_size
     from drivelog.io.memory import Memory
+    from drivelog.model.checkpoint import load_checkpoint, restore_model
+    from drivelog.model.config import MCNConfig
+    from drivelog.model.mcn import MCN, build_model
     from drivelog.navigate import Navigator, NavigatorConfig, SteerModelConfig, task_index
     from drivelog.navigate.steer_checkpoint import load_steer_model
     from drivelog.navigate.steer_model import SteerNet, build_steer_model
-    from drivelog.train.checkpoint import load_checkpoint, restore_model
-    from drivelog.train.config import MCNConfig
-    from drivelog.train.model import MCN, build_model
-    from drivelog.train.stream import StreamingDetector
 
     torch.set_num_threads(1)
     cv2.setNumThreads(1)

@@ -23,8 +23,8 @@ continuous session of several laps. Everything goes through drivelog's CLI, as a
    ordered pair of the held-out laps (session r1) of each trained course and (b) every ordered
    pair of laps of each never-trained course. Only laps that label ``ok`` (the course's sequence)
    are paired. drivelog's recipe is the MCN with the progress gate its memories carry by default
-   (`drivelog.train.progress`); ``--gate both`` also gives every detector's ungated rows (the
-   paper's rule), so the gate's effect shows on the same pairs.
+   (`drivelog.evaluate.progress_gate`); ``--gate both`` also gives every detector's ungated rows
+   (the paper's rule), so the gate's effect shows on the same pairs.
 
 ``--real TUB`` adds (c): a real recording of repeated passes (a Donkey tub whose recorder stopped
 while the car was carried back, e.g. /work/realdata/hzy/mycar/data), cut into passes at its time

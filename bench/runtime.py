@@ -39,13 +39,14 @@ def main() -> None:
     from drivelog.io.drive_log import DriveLogReader
     from drivelog.io.images import frame_to_model_size
     from drivelog.io.memory import Memory
+    from drivelog.model.checkpoint import load_checkpoint, save_checkpoint
+    from drivelog.model.config import MCNConfig
+    from drivelog.model.mcn import build_model
     from drivelog.navigate import Navigator, NavigatorConfig, SteerModelConfig, SteerTrainConfig
     from drivelog.navigate.steer_checkpoint import save_steer_checkpoint
     from drivelog.navigate.steer_model import build_steer_model
     from drivelog.runtime import RuntimeNavigator
-    from drivelog.train.checkpoint import load_checkpoint, save_checkpoint
-    from drivelog.train.config import MCNConfig, TrainConfig
-    from drivelog.train.model import build_model
+    from drivelog.train.config import TrainConfig
 
     torch.set_num_threads(1)
     cv2.setNumThreads(1)

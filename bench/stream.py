@@ -32,10 +32,10 @@ def main() -> None:
 
     import torch
 
+    from drivelog.evaluate.stream import StreamingDetector
     from drivelog.io.images import encode_jpeg, frame_to_model_size
-    from drivelog.train.config import MCNConfig
-    from drivelog.train.model import MCN, build_model
-    from drivelog.train.stream import StreamingDetector
+    from drivelog.model.config import MCNConfig
+    from drivelog.model.mcn import MCN, build_model
 
     torch.set_num_threads(1)
     n = 60 if args.quick else args.frames
@@ -43,7 +43,7 @@ def main() -> None:
     def fresh() -> MCN:
         if args.checkpoint is None:
             return build_model(MCNConfig(), seed=0).eval()
-        from drivelog.train.checkpoint import load_checkpoint, restore_model
+        from drivelog.model.checkpoint import load_checkpoint, restore_model
 
         return restore_model(load_checkpoint(args.checkpoint))
 
@@ -80,8 +80,8 @@ def main() -> None:
         rows.append((name, frame_rate(push, n)))
 
     # an ensemble of 3 (`drivelog train --members 3`): each member embeds every frame once
-    from drivelog.train.ensemble import EnsembleScorer
-    from drivelog.train.scorers import MCNScorer
+    from drivelog.model.ensemble import EnsembleScorer
+    from drivelog.model.mcn_scorer import MCNScorer
 
     members = []
     for _ in range(3):

@@ -151,9 +151,10 @@ def measure(dataset: Path, variant: str, *, steps: int, threads: int) -> dict[st
 
     from drivelog.allocator import keep_freed_memory
     from drivelog.io.shards import PairReader
-    from drivelog.train.config import MCNConfig
-    from drivelog.train.model import build_model
-    from drivelog.train.training import group_batches, merge_batches, train_step
+    from drivelog.model.config import MCNConfig
+    from drivelog.model.mcn import build_model
+    from drivelog.train.batches import group_batches, merge_batches
+    from drivelog.train.step import train_step
 
     naive, channels_last, bf16, sections, keep, _ = VARIANTS[variant]
     torch.set_num_threads(threads)

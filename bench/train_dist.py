@@ -57,18 +57,13 @@ def worker(args: argparse.Namespace) -> None:
     import torch.distributed as dist
 
     from drivelog.io.shards import PairReader
-    from drivelog.train.config import model_preset
+    from drivelog.model.config import model_preset
+    from drivelog.model.mcn import build_model
+    from drivelog.train.batches import group_batches, merge_batches
+    from drivelog.train.core import resolve_precision
     from drivelog.train.distributed import session, world_from_env, wrap_model
-    from drivelog.train.model import build_model
     from drivelog.train.pair_dataset import RankShare
-    from drivelog.train.training import (
-        _tensor,
-        group_batches,
-        merge_batches,
-        resolve_precision,
-        step_loss,
-        step_module,
-    )
+    from drivelog.train.step import device_tensor, step_loss, step_module
 
     torch.set_num_threads(args.threads)
     world = world_from_env()
@@ -97,7 +92,7 @@ def worker(args: argparse.Namespace) -> None:
             tick = time.perf_counter()
             group = next(groups)
             merged = merge_batches(group)
-            frames = _tensor(merged.frames, "cpu")
+            frames = device_tensor(merged.frames, "cpu")
             t_read = time.perf_counter()
             with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
                 if world.distributed:
@@ -135,7 +130,7 @@ def worker(args: argparse.Namespace) -> None:
             extractor, forward = [], []
             for _ in range(5):
                 merged = merge_batches(next(groups))
-                frames = _tensor(merged.frames, "cpu")
+                frames = device_tensor(merged.frames, "cpu")
                 tick = time.process_time()
                 with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
                     model.embed(frames)

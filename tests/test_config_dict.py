@@ -109,10 +109,11 @@ def test_typed_fields_errors_name_the_key(data: object, message: str) -> None:
 def _config_classes() -> list[tuple[type[Any], type[DrivelogError]]]:
     from drivelog.ingest.config import IngestConfig, TopicMapping
     from drivelog.label.config import LabelConfig
+    from drivelog.model.config import MCNConfig
     from drivelog.navigate.config import SteerModelConfig, SteerTrainConfig
     from drivelog.pairs.config import PairsConfig
     from drivelog.simulate.config import SimConfig
-    from drivelog.train.config import MCNConfig, TrainConfig
+    from drivelog.train.config import TrainConfig
 
     return [
         (IngestConfig, IngestError),
@@ -187,7 +188,7 @@ def test_a_pipeline_file_names_itself_the_table_and_the_valid_keys(tmp_path: Pat
 
 
 def test_a_model_presets_options_are_checked_like_a_config() -> None:
-    from drivelog.train.config import model_preset
+    from drivelog.model.config import model_preset
 
     assert model_preset("lstm", layers=5).layers == 5
     with pytest.raises(TrainError, match=r"^model lstm: unknown key\(s\) layerz; valid keys are"):

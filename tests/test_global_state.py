@@ -114,7 +114,7 @@ def test_a_renderer_leaves_opencvs_threads_and_plots_leave_matplotlibs_backend(
         plot_sections(steering, split_run(steering, LabelConfig()), tmp / "a.png")
         print(mpl.get_backend(), (tmp / "a.png").read_bytes()[:4] == b"\\x89PNG")
 
-        from drivelog.train.training import plot_training_curve
+        from drivelog.train.epochs import plot_training_curve
 
         log = [{"kind": "step", "step": 1, "loss": 0.7}]
         log.append({"kind": "epoch", "step": 1, "train_loss": 0.7, "val_loss": 0.6,

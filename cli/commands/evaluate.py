@@ -14,9 +14,9 @@ from ..label_options import label_rule_flags
 from ..options import Quiet
 
 if TYPE_CHECKING:
+    from drivelog.evaluate.one_shot import EvalResult
+    from drivelog.evaluate.table import EvalTable
     from drivelog.io.memory import Memory
-    from drivelog.train.eval_table import EvalTable
-    from drivelog.train.evaluate import EvalResult
     from drivelog.train.study import StudyResult
 
 _D = LabelConfig()
@@ -103,7 +103,9 @@ _METRIC = "The metric (SPEC §8; the defaults are the paper's)"
 # `MetricConfig`'s defaults, written out so `drivelog --help` need not import numpy (a test
 # checks that they agree).
 METRIC_DEFAULTS = {"end_frames": 15, "buffer_frames": 15, "trigger_frames": 5}
-GATE_OPEN_FRAMES = 30  # GateConfig().open_frames (drivelog.train.progress), kept import-free
+GATE_OPEN_FRAMES = (
+    30  # GateConfig().open_frames (drivelog.evaluate.progress_gate), kept import-free
+)
 
 DatasetOption = Annotated[
     Path | None,
@@ -162,15 +164,15 @@ def teach(  # noqa: PLR0917 - typer maps every flag to an argument
     label: LabelConfig | None = None,
     quiet: Quiet = False,
 ) -> None:
-    from drivelog.train.progress import GateConfig
-    from drivelog.train.sections import section_source
-    from drivelog.train.teach import dataset_channels, dataset_frame_size, teach_memory
+    from drivelog.evaluate.progress_gate import GateConfig
+    from drivelog.evaluate.sections import section_source
+    from drivelog.evaluate.teach import dataset_channels, dataset_frame_size, teach_memory
 
     from ..progress import RichProgress
 
     scorer = None
     if model is not None:
-        from drivelog.train.eval_table import load_detector
+        from drivelog.evaluate.table import load_detector
 
         scorer = load_detector(model)
     source = section_source(dataset, label)
@@ -373,15 +375,10 @@ def evaluate(  # noqa: PLR0917 - typer maps every flag to an argument
     quiet: Quiet = False,
 ) -> None:
     from drivelog.errors import EvalError
-    from drivelog.train.eval_table import (
-        EvalPair,
-        EvalRequest,
-        read_pairs_file,
-        run_evaluation,
-    )
-    from drivelog.train.evaluate import EvalConfig
-    from drivelog.train.metric import MetricConfig
-    from drivelog.train.progress import GateConfig
+    from drivelog.evaluate.metric import MetricConfig
+    from drivelog.evaluate.one_shot import EvalConfig
+    from drivelog.evaluate.progress_gate import GateConfig
+    from drivelog.evaluate.table import EvalPair, EvalRequest, read_pairs_file, run_evaluation
 
     from ..progress import RichProgress, stdout
 

@@ -455,9 +455,9 @@ def repeat(  # noqa: PLR0917 - typer maps every flag to an argument
     as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
     quiet: Quiet = False,
 ) -> None:
+    from drivelog.evaluate.sections import section_source
     from drivelog.navigate.config import NavigatorConfig
     from drivelog.navigate.repeat import RepeatConfig, repeat_drive_log
-    from drivelog.train.sections import section_source
 
     from ..progress import RichProgress, stdout
 

@@ -12,7 +12,8 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from drivelog.train.config import TrainConfig, model_preset
+from drivelog.model.config import model_preset
+from drivelog.train.config import TrainConfig
 
 from ..groups import DefaultCommandGroup
 from ..options import (
@@ -32,7 +33,7 @@ from ..options import (
 )
 
 if TYPE_CHECKING:
-    from drivelog.train.training import TrainResult
+    from drivelog.train.epochs import TrainResult
 
 _D = TrainConfig()
 _MODEL = "Model (SPEC §6; defaults: the preset's)"
@@ -80,7 +81,7 @@ MCN_HELP = (
 
 
 class ModelName(StrEnum):
-    """`--model`: the presets of `drivelog.train.config.PRESETS`."""
+    """`--model`: the presets of `drivelog.model.config.PRESETS`."""
 
     LSTM = "lstm"
     RNN = "rnn"
@@ -341,7 +342,8 @@ def train_mcn_command(  # noqa: PLR0917 - typer maps every flag to an argument
         resume=resume,
     )
     if members > 1:
-        from drivelog.train.ensemble import ENSEMBLE_NAME, train_ensemble
+        from drivelog.model.ensemble import ENSEMBLE_NAME
+        from drivelog.train.ensemble import train_ensemble
 
         from ..progress import stdout
 

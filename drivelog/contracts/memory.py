@@ -6,9 +6,9 @@ One ``.npz`` file (numpy, ``allow_pickle=False``) with:
   frames at model size (the layout of `contracts.shards`),
 - ``directions``: ``<U8`` ``[S]``: each section's direction (straight | left | right),
 - ``section_ranges``: int64 ``[S, 2]``: each section's [start, stop) in the teach run's frames,
-- ``track`` (version 2): float32 ``[F, D]``: the progress feature (`drivelog.train.progress`) of
-  every teach frame from ``meta["track"]["start"]`` on, so the progress gate can tell where a
-  live drive is along each taught section,
+- ``track`` (version 2): float32 ``[F, D]``: the progress feature
+  (`drivelog.evaluate.progress_gate`) of every teach frame from ``meta["track"]["start"]`` on, so
+  the progress gate can tell where a live drive is along each taught section,
 - ``meta``: a 0-d ``<U`` array holding JSON: format, format_version, drivelog_version, the teach
   drive log's path and sha256, course and run ids, the label config, channels, height, width;
   version 2 adds ``track`` (start, features) and ``gate`` (the progress gate's config, or null:

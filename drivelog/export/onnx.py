@@ -1,6 +1,6 @@
 """`drivelog export onnx`: a trained detector and task networks as ONNX graphs for the vehicle.
 
-The graphs follow the split of the Navigator's streaming loop (`drivelog.train.stream`): the
+The graphs follow the split of the Navigator's streaming loop (`drivelog.evaluate.stream`): the
 per-frame extractor runs once per camera frame (and once per frame of a memory entry), the
 per-window head compares the entry's T reference embeddings with the last T live ones, and one
 steering graph per task steers the frame (only the active task's graph runs). The folder's layout
@@ -31,8 +31,8 @@ if TYPE_CHECKING:
     import torch
     from torch import nn
 
+    from drivelog.model.mcn import MCN
     from drivelog.navigate.steer_model import SteerNet
-    from drivelog.train.model import MCN
 
 
 @dataclass(frozen=True, slots=True)
@@ -65,7 +65,7 @@ def _modules() -> tuple[type[nn.Module], type[nn.Module], type[nn.Module]]:
     import torch
     from torch import nn
 
-    from drivelog.train.model import scale_frames
+    from drivelog.model.mcn import scale_frames
 
     class Extractor(nn.Module):
         def __init__(self, members: list[MCN]) -> None:
@@ -131,8 +131,8 @@ def _session(path: Path) -> Any:
 
 
 def _load_detector(model: Path) -> tuple[list[MCN], list[Path]]:
-    from drivelog.train.checkpoint import load_checkpoint, restore_model
-    from drivelog.train.ensemble import ensemble_members, is_ensemble_file
+    from drivelog.model.checkpoint import load_checkpoint, restore_model
+    from drivelog.model.ensemble import ensemble_members, is_ensemble_file
 
     sources = ensemble_members(model) if is_ensemble_file(model) else [model]
     members = [restore_model(load_checkpoint(p)).eval() for p in sources]

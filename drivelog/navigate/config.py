@@ -18,8 +18,8 @@ from typing import Any, Final, Literal, get_args
 from drivelog.config_dict import check_choice, config_from_dict
 from drivelog.contracts.dataset import Direction
 from drivelog.errors import NavigateError, TrainError
-from drivelog.train.config import DeviceName, Precision
-from drivelog.train.trigger import TRIGGER_FRAMES, TRIGGER_THRESHOLD
+from drivelog.evaluate.trigger import TRIGGER_FRAMES, TRIGGER_THRESHOLD
+from drivelog.model.config import DeviceName, Precision
 
 Arch = Literal["per-task", "conditioned"]
 Backbone = Literal["conv", "pilotnet"]

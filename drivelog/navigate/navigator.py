@@ -14,15 +14,15 @@ It starts at queue entry 0 (the first section, "straight" by SPEC §2) and, on e
 
 1. decodes the frame to model size when given encoded images (`drivelog.io.images`);
 2. steers it with the ACTIVE task's network (`SteerNet.steer_one`): the command of the frame;
-3. streams it into the MCN (`drivelog.train.stream.StreamingDetector`: the frame is embedded
+3. streams it into the MCN (`drivelog.evaluate.stream.StreamingDetector`: the frame is embedded
    once, the current entry's 10 reference embeddings once per entry, the last 10 live embeddings
    are kept), which gives p, the probability that the last 10 frames end the current section;
-4. with a memory taught with the progress gate (format version 2, `drivelog.train.progress`),
-   aligns the frame with the current entry's taught section (`ProgressTracker`, from the frame
-   after the previous switch on); where the live drive is not yet within ``open_frames`` of the
-   taught end, p counts as 0;
-5. counts the trigger (`drivelog.train.trigger.TriggerCounter`, the rule the closed-loop replay of
-   `drivelog eval` uses: 5 consecutive frames with p > 0.5). A trigger loads the next entry: the
+4. with a memory taught with the progress gate (format version 2,
+   `drivelog.evaluate.progress_gate`), aligns the frame with the current entry's taught section
+   (`ProgressTracker`, from the frame after the previous switch on); where the live drive is not yet
+   within ``open_frames`` of the taught end, p counts as 0;
+5. counts the trigger (`drivelog.evaluate.trigger.TriggerCounter`, the rule the closed-loop replay
+   of `drivelog eval` uses: 5 consecutive frames with p > 0.5). A trigger loads the next entry: the
    next frame is compared with it and steered by its task. The live window is kept across the
    switch (the last 10 frames are still the last 10 frames); the count restarts.
 
@@ -42,16 +42,16 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from drivelog.errors import NavigateError
+from drivelog.evaluate.progress_gate import GateConfig, ProgressTracker, progress_features
+from drivelog.evaluate.trigger import TriggerCounter
 from drivelog.io.memory import Memory
+from drivelog.model.channels import channel_mismatch
 from drivelog.navigate.config import (
     STEERING_SCALE,
     NavigatorConfig,
     SteerModelConfig,
     task_index,
 )
-from drivelog.train.channels import channel_mismatch
-from drivelog.train.progress import GateConfig, ProgressTracker, progress_features
-from drivelog.train.trigger import TriggerCounter
 
 if TYPE_CHECKING:
     from drivelog.navigate.steer_model import SteerNet
@@ -252,10 +252,11 @@ class Navigator(MemoryDriver):
         *,
         config: NavigatorConfig | None = None,
     ) -> None:
-        """``detector``: an MCN, the scorer of a checkpoint (`drivelog.train.scorers.load_scorer`)
-        or any `WindowScorer`; ``steer``: the task networks (`load_steer_model`)."""
+        """``detector``: an MCN, the scorer of a checkpoint
+        (`drivelog.model.mcn_scorer.load_scorer`) or any `WindowScorer`; ``steer``: the task
+        networks (`load_steer_model`)."""
         from drivelog.errors import TrainError
-        from drivelog.train.stream import StreamingDetector
+        from drivelog.evaluate.stream import StreamingDetector
 
         super().__init__(memory, config)
         where = f"memory {memory.source}"
@@ -322,8 +323,8 @@ class Navigator(MemoryDriver):
         steer`); ``threads`` sets torch's CPU threads for this process (the vehicle's budget:
         1)."""
         from drivelog.io.memory import read_memory
+        from drivelog.model.ensemble import load_any_scorer
         from drivelog.navigate.steer_checkpoint import load_steer_model
-        from drivelog.train.ensemble import load_any_scorer
 
         if not isinstance(memory, Memory):
             memory = read_memory(Path(memory))

@@ -14,13 +14,13 @@ and a ``drivelog-repeat`` metadata record saying what produced it (inputs with t
 configs, the summary). Written under a temporary name and renamed when complete; the same inputs
 give the same bytes.
 
-The summary scores the run against its TRUE sections, from `drivelog.train.sections`: the sections
-a labelled dataset holds for the run (``sections=SectionSource.from_dataset(D)``; refined ends
-included), else cut by a label rule (the dataset's for the run's course, the given one); by
+The summary scores the run against its TRUE sections, from `drivelog.evaluate.sections`: the
+sections a labelled dataset holds for the run (``sections=SectionSource.from_dataset(D)``; refined
+ends included), else cut by a label rule (the dataset's for the run's course, the given one); by
 default the source the memory was taught with (its dataset, else its rule). Where they came from
 is in the summary (``sections_source``) and the metadata record:
 
-- task switches, as in `drivelog eval`'s closed loop (`drivelog.train.evaluate.task_switches`):
+- task switches, as in `drivelog eval`'s closed loop (`drivelog.evaluate.one_shot.task_switches`):
   the switch out of section j is on time when it fires inside the section's buffer or end,
   frames ``[buffer_start_j, stop_j)`` with E_j its last ``end_frames`` (15) and B_j the
   ``buffer_frames`` (15) before (SPEC §8); else early, late, missed or not reached; its offset is
@@ -45,15 +45,15 @@ import numpy as np
 from drivelog import __version__
 from drivelog.contracts.drive_log import CONTROL_TOPIC, image_topic
 from drivelog.errors import DriveLogFileError, NavigateError
+from drivelog.evaluate.metric import MetricConfig
+from drivelog.evaluate.one_shot import SwitchTiming, TaskSwitch, task_switches
+from drivelog.evaluate.sections import SectionSource
 from drivelog.io.atomic import atomic_open, sha256_file
 from drivelog.io.memory import Memory, read_memory
+from drivelog.model.channels import channel_mismatch
 from drivelog.navigate.config import NavigatorConfig
 from drivelog.navigate.navigator import Navigator, NavigatorRecord
 from drivelog.progress import NULL_PROGRESS, Progress
-from drivelog.train.channels import channel_mismatch
-from drivelog.train.evaluate import SwitchTiming, TaskSwitch, task_switches
-from drivelog.train.metric import MetricConfig
-from drivelog.train.sections import SectionSource
 
 if TYPE_CHECKING:
     from collections.abc import Iterator

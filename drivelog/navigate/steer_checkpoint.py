@@ -1,6 +1,6 @@
 """Steering checkpoints: data, never code (format version 1).
 
-Like the MCN's (`drivelog.train.checkpoint`): ``torch.save`` of a plain dict, written atomically,
+Like the MCN's (`drivelog.model.checkpoint`): ``torch.save`` of a plain dict, written atomically,
 read back with ``torch.load(..., weights_only=True)``::
 
     format             "drivelog-steer-checkpoint"
@@ -26,15 +26,15 @@ from typing import TYPE_CHECKING, Any, Final
 
 from drivelog import __version__
 from drivelog.errors import TrainError
-from drivelog.navigate.config import SteerModelConfig, SteerTrainConfig
-from drivelog.train.checkpoint import CHECKPOINT_FORMAT as MCN_CHECKPOINT_FORMAT
-from drivelog.train.checkpoint import (
+from drivelog.model.checkpoint import CHECKPOINT_FORMAT as MCN_CHECKPOINT_FORMAT
+from drivelog.model.checkpoint import (
     check_format_version,
     config_differences,
     load_payload,
     load_weights,
     save_payload,
 )
+from drivelog.navigate.config import SteerModelConfig, SteerTrainConfig
 
 if TYPE_CHECKING:
     from drivelog.navigate.steer_model import SteerNet

@@ -9,7 +9,7 @@ one head that also reads the task as a one-hot vector::
 
 Outputs are normalised steering (``steering_norm / 100``: -1 full left, +1 full right), unbounded
 in training and clipped to [-1, 1] by `predict`. Backbones: "conv" is the MCN's Conv-k extractor
-(`drivelog.train.extractor.ConvExtractor`: [conv, ReLU, 2x2 max-pool, batch norm] x layers, dense
+(`drivelog.model.extractor.ConvExtractor`: [conv, ReLU, 2x2 max-pool, batch norm] x layers, dense
 to the embedding), "pilotnet" NVIDIA's PilotNet convolutions. Frames are uint8 (scaled to [0, 1]
 here) or float in [0, 1], like the MCN's.
 
@@ -22,10 +22,10 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from drivelog.model.config import MCNConfig
+from drivelog.model.extractor import ConvExtractor, same_padding
+from drivelog.model.mcn import scale_frames
 from drivelog.navigate.config import TASKS, SteerModelConfig
-from drivelog.train.config import MCNConfig
-from drivelog.train.extractor import ConvExtractor, same_padding
-from drivelog.train.model import scale_frames
 
 PILOTNET_LAYERS = ((24, 5, 2), (36, 5, 2), (48, 5, 2), (64, 3, 1), (64, 3, 1))
 """(filters, kernel, stride) of PilotNet's five convolutions (Bojarski et al. 2016)."""

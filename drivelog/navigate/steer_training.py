@@ -22,8 +22,8 @@ baseline that predicts each task's mean training steering. Checkpoints (`steer_c
                                    file that differs between two runs of the same data and seed
 
 `train_steer_on_samples` is the same loop over any frame array (tests, synthetic tasks). The
-device, precision and seeding helpers are the MCN trainer's (`drivelog.train.training`); the glibc
-one is `drivelog.allocator`'s.
+run folder, timings, device, precision, seeds, metrics log and curve are the core both
+trainers share (`drivelog.train.core`); the glibc helper is `drivelog.allocator`'s.
 """
 
 from __future__ import annotations
@@ -46,7 +46,7 @@ from drivelog.navigate.steer_checkpoint import save_steer_checkpoint
 from drivelog.navigate.steer_data import SteerSamples, load_samples, mirror_frames
 from drivelog.progress import NULL_PROGRESS, Progress
 from drivelog.timings import write_timings
-from drivelog.train.training import (
+from drivelog.train.core import (
     BEST_NAME,
     CONFIG_NAME,
     CURVE_PNG,

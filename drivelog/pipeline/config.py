@@ -141,7 +141,8 @@ class PipelineConfig:
 
 
 def _train_config(table: dict[str, Any], where: str, *, extra: tuple[str, ...] = ()) -> Any:
-    from drivelog.train.config import MCNConfig, TrainConfig, model_preset
+    from drivelog.model.config import MCNConfig, model_preset
+    from drivelog.train.config import TrainConfig
 
     table = dict(table)
     model = table.pop("model", "lstm")

@@ -20,8 +20,8 @@ from drivelog.progress import NULL_PROGRESS, Progress
 if TYPE_CHECKING:
     from collections.abc import Callable
 
+    from drivelog.evaluate.table import EvalPair
     from drivelog.pipeline.config import PipelineConfig
-    from drivelog.train.eval_table import EvalPair
 
 DRIVES_DIR = "drives"
 DATASET_DIR = "dataset"
@@ -232,7 +232,8 @@ def _run_summary(ctx: StageContext, result: Any, curve: str) -> dict[str, Any]:
 
 def _train(ctx: StageContext, relative: str, config: Any) -> dict[str, Any]:
     """Train into ``relative``, resuming an interrupted run from its last checkpoint."""
-    from drivelog.train.training import LAST_NAME, train_mcn
+    from drivelog.train.core import LAST_NAME
+    from drivelog.train.training import train_mcn
 
     resumable = (ctx.out / relative / LAST_NAME).is_file()
     out, config = _training_dir(
@@ -248,7 +249,8 @@ def _train(ctx: StageContext, relative: str, config: Any) -> dict[str, Any]:
 def _train_ensemble(ctx: StageContext, relative: str, config: Any, members: int) -> dict[str, Any]:
     """`_train` for ``members`` seeds: ``relative/member-k`` and ``relative/ensemble.json``
     (resumed, each member with a last checkpoint continues and the others start)."""
-    from drivelog.train.ensemble import ENSEMBLE_NAME, train_ensemble
+    from drivelog.model.ensemble import ENSEMBLE_NAME
+    from drivelog.train.ensemble import train_ensemble
 
     out, config = _training_dir(
         ctx,
@@ -292,7 +294,7 @@ def run_baselines(ctx: StageContext) -> tuple[list[str], dict[str, Any]]:
     outputs: list[str] = []
     summary: dict[str, Any] = {}
     if ctx.config.baselines.seqslam:
-        from drivelog.train.seqslam import calibrate_seqslam, save_baseline
+        from drivelog.evaluate.seqslam import calibrate_seqslam, save_baseline
 
         calibration = calibrate_seqslam(ctx.out / DATASET_DIR, progress=ctx.progress)
         save_baseline(ctx.out / SEQSLAM_PATH, calibration)
@@ -320,7 +322,7 @@ def detector_checkpoints(ctx: StageContext) -> list[Path]:
 
 def _course_pairs(runs: list[dict[str, Any]], out: Path, *, last_only: bool) -> list[EvalPair]:
     """teach = each course's first run; repeat = every other run (or the last one)."""
-    from drivelog.train.eval_table import EvalPair
+    from drivelog.evaluate.table import EvalPair
 
     by_course: dict[str, list[Path]] = {}
     for run in runs:
@@ -341,7 +343,7 @@ def _course_pairs(runs: list[dict[str, Any]], out: Path, *, last_only: bool) -> 
 
 def eval_sets(ctx: StageContext) -> dict[str, list[Any]]:
     """The named sets of (teach, repeat) pairs to score."""
-    from drivelog.train.eval_table import EvalPair
+    from drivelog.evaluate.table import EvalPair
 
     plan = ctx.config.eval
     if plan.pairs:
@@ -382,7 +384,7 @@ def drop_frame_cache(ctx: StageContext) -> None:
 
 
 def run_eval(ctx: StageContext) -> tuple[list[str], dict[str, Any]]:
-    from drivelog.train.eval_table import EvalRequest, run_evaluation
+    from drivelog.evaluate.table import EvalRequest, run_evaluation
 
     drop_frame_cache(ctx)
     ctx.fresh_dir(EVAL_DIR)

@@ -18,11 +18,11 @@ from typing import TYPE_CHECKING, Any
 from drivelog.errors import DrivelogError, TrainError
 
 if TYPE_CHECKING:
+    from drivelog.evaluate.one_shot import RepeatRun
+    from drivelog.evaluate.sections import SectionsLike
     from drivelog.io.memory import Memory
-    from drivelog.train.config import MCNConfig
-    from drivelog.train.evaluate import RepeatRun
-    from drivelog.train.model import MCN
-    from drivelog.train.sections import SectionsLike
+    from drivelog.model.config import MCNConfig
+    from drivelog.model.mcn import MCN
 
 
 @dataclass(frozen=True, slots=True)
@@ -50,9 +50,9 @@ class OneShotValidation:
     ) -> OneShotValidation:
         """Decode every pair of ``pairs_file`` at ``model``'s frame size; ``sections``: where the
         runs' sections come from (a dataset's `SectionSource`, a label config, None = SPEC §2)."""
-        from drivelog.train.eval_table import named_pairs, read_pairs_file
-        from drivelog.train.evaluate import load_repeat_run
-        from drivelog.train.teach import build_memory
+        from drivelog.evaluate.one_shot import load_repeat_run
+        from drivelog.evaluate.table import named_pairs, read_pairs_file
+        from drivelog.evaluate.teach import build_memory
 
         try:
             pairs = named_pairs(read_pairs_file(Path(pairs_file)))
@@ -86,8 +86,8 @@ class OneShotValidation:
 
     def score(self, model: MCN) -> OneShotScore:
         """Every pair's one-shot score with ``model`` (in eval mode; its mode is restored)."""
-        from drivelog.train.evaluate import evaluate_loaded
-        from drivelog.train.scorers import MCNScorer
+        from drivelog.evaluate.one_shot import evaluate_loaded
+        from drivelog.model.mcn_scorer import MCNScorer
 
         was_training = model.training
         try:

@@ -92,7 +92,7 @@ def rank_batch_indices(
 
 
 class RankShare:
-    """One rank's share of an indexed source as a `drivelog.train.training.PairSource`: its
+    """One rank's share of an indexed source as a `drivelog.train.batches.PairSource`: its
     ``batches(seed=...)`` yields `rank_batch_indices` of that seed."""
 
     def __init__(self, source: IndexedPairs, world: World, sections_per_step: int) -> None:
@@ -201,7 +201,7 @@ class PairBatchSampler(Sampler[int]):
         self.epoch = epoch
 
     def indices(self) -> np.ndarray:
-        from drivelog.train.training import epoch_seed
+        from drivelog.train.core import epoch_seed
 
         return rank_batch_indices(
             self.num_batches,

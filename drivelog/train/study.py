@@ -41,10 +41,8 @@ from pathlib import Path
 from typing import Any, Final
 
 from drivelog.errors import DrivelogError, EvalError
-from drivelog.io.paths import NAME_PATTERN
-from drivelog.progress import NULL_PROGRESS, Progress
-from drivelog.timings import write_timings
-from drivelog.train.eval_table import (
+from drivelog.evaluate.one_shot import EvalConfig
+from drivelog.evaluate.table import (
     BASELINES,
     EvalPair,
     EvalTable,
@@ -52,8 +50,10 @@ from drivelog.train.eval_table import (
     pairs_from_toml,
     renamed,
 )
-from drivelog.train.evaluate import EvalConfig
-from drivelog.train.scorer import WindowScorer
+from drivelog.io.paths import NAME_PATTERN
+from drivelog.model.detector import WindowScorer
+from drivelog.progress import NULL_PROGRESS, Progress
+from drivelog.timings import write_timings
 
 _CONFIG_KEYS: Final = {"name", "preset", "model", "train"}
 _TOP_KEYS: Final = {"base", "config", "pair", "baselines"}
@@ -99,7 +99,8 @@ def build_entry(
     name: str, base: dict[str, Any], entry: dict[str, Any], *, where: str
 ) -> StudyEntry:
     """One `StudyEntry` from the grid's ``[base]`` and one ``[[config]]`` table."""
-    from drivelog.train.config import MCNConfig, TrainConfig, model_preset
+    from drivelog.model.config import MCNConfig, model_preset
+    from drivelog.train.config import TrainConfig
 
     base_model = _table(base.get("model"), f"{where}: [base] model")
     base_train = _table(base.get("train"), f"{where}: [base] train")
@@ -278,10 +279,10 @@ def run_study(
     ``resume``: continue configurations whose run folder already holds a run (`TrainConfig.resume`);
     without it, such a folder is an error from training, so nothing is overwritten.
     """
-    from drivelog.train.scorers import load_scorer
-    from drivelog.train.sections import SectionSource
-    from drivelog.train.seqslam import calibrate_seqslam, save_baseline
-    from drivelog.train.teach import dataset_frame_size
+    from drivelog.evaluate.sections import SectionSource
+    from drivelog.evaluate.seqslam import calibrate_seqslam, save_baseline
+    from drivelog.evaluate.teach import dataset_frame_size
+    from drivelog.model.mcn_scorer import load_scorer
     from drivelog.train.training import train_mcn
 
     if not isinstance(grid, StudyGrid):

@@ -17,7 +17,7 @@ run killed at any point resumes from a ``last.pt`` whose epoch is complete on di
 Run folder::
 
     RUN_DIR/config.json           train + model config, the dataset's identity, classes
-    RUN_DIR/last.pt, best.pt      checkpoints (`drivelog.train.checkpoint`)
+    RUN_DIR/last.pt, best.pt      checkpoints (`drivelog.model.checkpoint`)
     RUN_DIR/checkpoints/epoch-001.pt ...
     RUN_DIR/metrics.jsonl         one record per logged step ("kind": "step") and epoch ("epoch")
     RUN_DIR/metrics.csv           one row per epoch
@@ -37,441 +37,61 @@ world size 1 nothing of that runs and the files are the single process's, byte f
 
 from __future__ import annotations
 
-import csv
 import dataclasses
-import hashlib
-import io
-import json
 import math
 import time
 from collections.abc import Iterable, Iterator, Sequence
-from contextlib import contextmanager
-from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Final, Protocol, TypeVar
+from typing import TYPE_CHECKING, Any, Final, TypeVar
 
 import numpy as np
 
 from drivelog.allocator import keep_freed_memory
 from drivelog.errors import TrainError
-from drivelog.io.atomic import (
-    atomic_open,
-    atomic_path,
-    hold_folder,
-    remove_stale_leftovers_of,
-    write_json_atomic,
-)
+from drivelog.io.atomic import hold_folder
+from drivelog.model.naive import class_name, collect_classes
 from drivelog.progress import NULL_PROGRESS, Progress, ProgressTask
-from drivelog.timings import read_timings, write_timings
-from drivelog.train.checkpoint import (
-    check_same_model,
-    load_checkpoint,
-    save_checkpoint,
+from drivelog.train.batches import PairSource, group_batches, merge_batches, two_views_batch
+from drivelog.train.config import TrainConfig
+from drivelog.train.core import (
+    BEST_NAME,
+    LAST_NAME,
+    LOG_EVERY_STEPS,
+    EpochTiming,
+    epoch_seed,
+    resolve_device,
+    resolve_precision,
 )
-from drivelog.train.config import RESUMABLE_FIELDS, MCNConfig, TrainConfig
-from drivelog.train.naive import best_threshold, class_name, collect_classes, section_end_rows
-from drivelog.train.views import ViewConfig, two_views, view_rng
+from drivelog.train.epochs import EpochMetrics, TrainResult
+from drivelog.train.run_state import (
+    RunState,
+    finish_saved_run,
+    plain_train_config,
+    save_epoch,
+    start_ranks,
+    start_run,
+)
+from drivelog.train.step import step_module, train_step
+from drivelog.train.validation import calibrate_threshold, validate
+from drivelog.train.views import view_rng
 
 if TYPE_CHECKING:
-    import torch
-
+    from drivelog.evaluate.sections import SectionsLike
     from drivelog.io.shards import PairBatch
+    from drivelog.model.mcn import MCN
     from drivelog.train.distributed import World
-    from drivelog.train.model import MCN
     from drivelog.train.oneshot_val import OneShotValidation
-    from drivelog.train.sections import SectionsLike
 
-CONFIG_NAME: Final = "config.json"
-LAST_NAME: Final = "last.pt"
-BEST_NAME: Final = "best.pt"
-EPOCH_CHECKPOINT: Final = "checkpoints/epoch-{epoch:03d}.pt"
-METRICS_JSONL: Final = "metrics.jsonl"
-METRICS_CSV: Final = "metrics.csv"
-CURVE_PNG: Final = "training-curve.png"
-LOG_EVERY_STEPS: Final = 10
-EMBEDDING_CACHE_FEATURES: Final = 1024  # validation keeps per-frame embeddings up to this width
+
 CALIBRATION_BATCHES: Final = 32  # naive classifier: training batches its threshold is fit on
 
 _R = TypeVar("_R", "EpochMetrics", "EpochTiming")
-
-
-class PairSource(Protocol):
-    """Anything that yields an epoch of `PairBatch`es for a seed (`PairReader` does)."""
-
-    def batches(self, *, seed: int) -> Iterable[PairBatch]: ...
-
-
-@dataclass(frozen=True, slots=True)
-class EpochMetrics:
-    """One validated epoch (or the part of one that a budget allowed); no wall-clock figures,
-    so checkpoints and metrics logs are reproducible (those are `EpochTiming`)."""
-
-    epoch: int  # 1-based
-    step: int  # optimizer steps so far, all epochs
-    train_loss: float
-    train_examples: int
-    val_loss: float | None
-    val_accuracy: float | None
-    val_auroc: float | None
-    val_examples: int
-    partial: bool  # a budget (max_steps / max_minutes) ended the epoch early
-    threshold: float | None = None  # remDIF / naive classifier: the cosine threshold
-    val_oneshot: float | None = None  # mean one-shot score on --val-pairs (None: not given)
-    val_oneshot_passed: int | None = None  # of those pairs, how many passed
-
-    def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
-
-
-@dataclass(frozen=True, slots=True)
-class EpochTiming:
-    """The wall-clock figures of one validated epoch: printed, and kept in ``timings.json``."""
-
-    epoch: int  # 1-based, as its `EpochMetrics`
-    step: int
-    train_seconds: float  # in training steps
-    val_seconds: float
-    examples_per_s: float  # training examples (pairs; frames for steering) per training second
-
-    def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
-
-
-@dataclass(frozen=True, slots=True)
-class ValidationResult:
-    loss: float
-    accuracy: float
-    auroc: float
-    examples: int
-    seconds: float
-
-
-@dataclass(frozen=True, slots=True)
-class TrainResult:
-    """What a training run wrote and how it went."""
-
-    run_dir: Path
-    best_checkpoint: Path
-    last_checkpoint: Path
-    epochs: tuple[EpochMetrics, ...]  # every validated epoch of the run, resumed ones included
-    steps: int
-    stopped: str  # "epochs" | "max_steps" | "max_minutes"
-    model_config: MCNConfig
-    config: TrainConfig
-    device: str
-    precision: str  # "bf16" | "fp32": what the extractor ran in
-    warnings: tuple[str, ...] = ()
-    timings: tuple[EpochTiming, ...] = ()  # those known: timings.json may predate a resume
-
-    def timing(self, metrics: EpochMetrics) -> EpochTiming | None:
-        """The timing of an epoch of `epochs` (None when it was not kept)."""
-        return epoch_timing(self.timings, metrics.epoch, metrics.step)
-
-
-def epoch_timing(timings: Iterable[EpochTiming], epoch: int, step: int) -> EpochTiming | None:
-    """The timing of the epoch validated at (``epoch``, ``step``), or None when it was not kept."""
-    return next((t for t in timings if (t.epoch, t.step) == (epoch, step)), None)
-
-
-# --- pure helpers ----------------------------------------------------------------------------
-
-
-def auroc(labels: np.ndarray, scores: np.ndarray) -> float:
-    """Area under the ROC curve (Mann-Whitney U, ties count half); NaN without both classes."""
-    labels = np.asarray(labels).astype(bool).ravel()
-    scores = np.asarray(scores, dtype=np.float64).ravel()
-    positives = int(labels.sum())
-    negatives = labels.size - positives
-    if positives == 0 or negatives == 0:
-        return math.nan
-    _, inverse, counts = np.unique(scores, return_inverse=True, return_counts=True)
-    # average 1-based rank of each distinct value
-    ends = np.cumsum(counts)
-    mean_rank = ends - (counts - 1) / 2.0
-    rank_sum = float(mean_rank[inverse][labels].sum())
-    return (rank_sum - positives * (positives + 1) / 2.0) / (positives * negatives)
-
-
-def bce_with_logits(labels: np.ndarray, logits: np.ndarray) -> float:
-    """Mean binary cross-entropy of logits (numerically stable)."""
-    y = np.asarray(labels, dtype=np.float64)
-    z = np.asarray(logits, dtype=np.float64)
-    if z.size == 0:
-        return math.nan
-    return float(np.mean(np.maximum(z, 0) - z * y + np.log1p(np.exp(-np.abs(z)))))
-
-
-@dataclass(frozen=True, slots=True)
-class MergedBatch:
-    """Several section batches as one: frames concatenated, window indexes offset."""
-
-    frames: np.ndarray
-    ref_index: np.ndarray
-    test_index: np.ndarray
-    label: np.ndarray
-    class_rows: np.ndarray  # naive classifier: rows of `frames` with a known section-end class
-    class_ids: np.ndarray
-
-
-def merge_batches(
-    batches: Sequence[PairBatch], class_index: dict[str, int] | None = None
-) -> MergedBatch:
-    """Stack section batches into one step's input (each keeps its own frames)."""
-    offsets = np.cumsum([0] + [b.frames.shape[0] for b in batches])
-    rows: list[np.ndarray] = []
-    ids: list[np.ndarray] = []
-    if class_index is not None:
-        for batch, offset in zip(batches, offsets, strict=False):
-            key = class_name(batch.course_id, batch.section_index)
-            if key not in class_index:
-                raise TrainError(
-                    f"batch {batch.batch_id}: section end {key!r} is not one of the naive "
-                    f"classifier's {len(class_index)} classes; the pair shards changed since "
-                    f"training started, start a new run"
-                )
-            end_rows = section_end_rows(batch) + offset
-            rows.append(end_rows)
-            ids.append(np.full(end_rows.shape, class_index[key], dtype=np.int64))
-    frames = batches[0].frames if len(batches) == 1 else np.concatenate([b.frames for b in batches])
-    return MergedBatch(
-        frames=frames,
-        ref_index=np.concatenate([b.ref_index + o for b, o in zip(batches, offsets, strict=False)]),
-        test_index=np.concatenate(
-            [b.test_index + o for b, o in zip(batches, offsets, strict=False)]
-        ),
-        label=np.concatenate([b.label for b in batches]).astype(np.float32),
-        class_rows=np.concatenate(rows) if rows else np.zeros(0, np.int64),
-        class_ids=np.concatenate(ids) if ids else np.zeros(0, np.int64),
-    )
-
-
-def two_views_batch(merged: MergedBatch, rng: np.random.Generator) -> MergedBatch:
-    """``merged`` with its reference and test frames seen through two random cameras
-    (`TrainConfig.views`, `drivelog.train.views`)."""
-    frames, ref_index, test_index = two_views(
-        merged.frames, merged.ref_index, merged.test_index, rng, ViewConfig()
-    )
-    return dataclasses.replace(merged, frames=frames, ref_index=ref_index, test_index=test_index)
-
-
-def group_batches(batches: Iterable[PairBatch], size: int) -> Iterator[list[PairBatch]]:
-    """Consecutive groups of ``size`` batches (the last one may be smaller)."""
-    group: list[PairBatch] = []
-    for batch in batches:
-        group.append(batch)
-        if len(group) == size:
-            yield group
-            group = []
-    if group:
-        yield group
-
-
-def epoch_seed(seed: int, epoch: int) -> int:
-    """The batch-order seed of epoch ``epoch`` (0-based) of a run seeded ``seed``."""
-    return seed * 1_000_003 + epoch
-
-
-# --- the machine -----------------------------------------------------------------------------
-
-
-def resolve_device(name: str) -> str:
-    import torch
-
-    if name == "auto":
-        return "cuda" if torch.cuda.is_available() else "cpu"
-    if name == "cuda" and not torch.cuda.is_available():
-        raise TrainError("--device cuda: no CUDA device is visible to torch; use --device cpu")
-    return name
-
-
-def native_bf16(device: str) -> bool:
-    """Whether ``device`` has native bf16 arithmetic (CPU: AVX512-BF16 or AMX; CUDA: Ampere+)."""
-    import torch
-
-    if device == "cuda":
-        return bool(torch.cuda.is_bf16_supported())
-    return bool(torch.cpu._is_avx512_bf16_supported() or torch.cpu._is_amx_tile_supported())
-
-
-def resolve_precision(precision: str, device: str) -> str:
-    if precision == "auto":
-        return "bf16" if native_bf16(device) else "fp32"
-    return precision
-
-
-# --- one step, one validation ----------------------------------------------------------------
-
-
-def _tensor(array: np.ndarray, device: str) -> torch.Tensor:
-    import torch
-
-    array = np.ascontiguousarray(array)
-    if not array.flags.writeable:  # a read-only memory map: torch wants its own copy
-        array = array.copy()
-    return torch.from_numpy(array).to(device)
-
-
-def train_step(
-    model: MCN,
-    optimizer: torch.optim.Optimizer,
-    merged: MergedBatch,
-    *,
-    device: str,
-    bf16: bool,
-    positive_weight: float = 1.0,
-    wrapped: Any = None,
-) -> float:
-    """One optimizer step on a merged batch; returns the loss (positives weighted by
-    ``positive_weight``). ``wrapped``: ``model``'s `StepLoss` in DistributedDataParallel, whose
-    backward all-reduces the gradients (None: one process)."""
-    import torch
-
-    frames = _tensor(merged.frames, device)
-    with torch.autocast(device, dtype=torch.bfloat16, enabled=bf16):
-        if wrapped is not None:  # DistributedDataParallel over a `StepLoss` of ``model``
-            loss = wrapped(frames, merged, device=device, positive_weight=positive_weight)
-        else:
-            loss = step_loss(model, frames, merged, device=device, positive_weight=positive_weight)
-    optimizer.zero_grad(set_to_none=True)
-    loss.backward()
-    optimizer.step()
-    return float(loss.detach())
-
-
-def step_loss(
-    model: MCN, frames: torch.Tensor, merged: MergedBatch, *, device: str, positive_weight: float
-) -> torch.Tensor:
-    """The training loss of one merged batch (``frames``: its frames as a tensor)."""
-    import torch
-    import torch.nn.functional as nnf
-
-    if model.classifier is not None:
-        logits = model.classify(frames[_tensor(merged.class_rows, device)])
-        return nnf.cross_entropy(logits.float(), _tensor(merged.class_ids, device))
-    logits = model.forward_batch(
-        frames, _tensor(merged.ref_index, device), _tensor(merged.test_index, device)
-    )
-    weight = None
-    if positive_weight != 1.0:
-        weight = torch.tensor(positive_weight, dtype=torch.float32, device=device)
-    return nnf.binary_cross_entropy_with_logits(
-        logits.float(), _tensor(merged.label, device), pos_weight=weight
-    )
-
-
-def step_module(model: MCN) -> torch.nn.Module:
-    """``model``'s `step_loss` as a module's ``forward``: what DistributedDataParallel wraps
-    (it syncs gradients of what runs through its ``forward``; the MCN trains through
-    ``forward_batch`` / ``classify``)."""
-    import torch
-
-    class StepLoss(torch.nn.Module):
-        def __init__(self, inner: MCN) -> None:
-            super().__init__()
-            self.model = inner
-
-        def forward(
-            self, frames: torch.Tensor, merged: MergedBatch, *, device: str, positive_weight: float
-        ) -> torch.Tensor:
-            return step_loss(
-                self.model, frames, merged, device=device, positive_weight=positive_weight
-            )
-
-    return StepLoss(model)
-
-
-def predict_logits(
-    model: MCN, batches: Iterable[PairBatch], *, device: str, max_batches: int | None = None
-) -> tuple[np.ndarray, np.ndarray]:
-    """(labels, logits) of every pair of some batches, in eval mode and fp32.
-
-    In eval mode a frame's embedding does not depend on its batch, so each distinct frame of all
-    the batches is embedded once (found by a hash of its pixels; batches of one section share
-    most frames). Embeddings wider than `EMBEDDING_CACHE_FEATURES` (remFE, conv3d) are not kept.
-    """
-    import torch
-
-    labels: list[np.ndarray] = []
-    logits: list[np.ndarray] = []
-    cache: dict[bytes, torch.Tensor] = {}
-    use_cache = model.config.frame_features <= EMBEDDING_CACHE_FEATURES
-    was_training = model.training
-    model.eval()
-    with torch.inference_mode():
-        for k, batch in enumerate(batches):
-            if max_batches is not None and k >= max_batches:
-                break
-            ref_index = _tensor(batch.ref_index, device)
-            test_index = _tensor(batch.test_index, device)
-            if use_cache:
-                embeddings = _cached_embeddings(model, batch.frames, cache, device=device)
-                out = model.score_embeddings(embeddings[ref_index], embeddings[test_index])
-            else:
-                out = model.forward_batch(_tensor(batch.frames, device), ref_index, test_index)
-            labels.append(batch.label)
-            logits.append(out.float().cpu().numpy())
-    model.train(was_training)
-    if not labels:
-        return np.zeros(0, np.float32), np.zeros(0, np.float32)
-    return np.concatenate(labels), np.concatenate(logits)
-
-
-def _cached_embeddings(
-    model: MCN, frames: np.ndarray, cache: dict[bytes, torch.Tensor], *, device: str
-) -> torch.Tensor:
-    """``[F, E]`` embeddings of a batch's frames, embedding only those not in ``cache``."""
-    import torch
-
-    frames = np.ascontiguousarray(frames)
-    keys = [hashlib.blake2b(frame.data, digest_size=16).digest() for frame in frames]
-    new = [i for i, key in enumerate(keys) if key not in cache]
-    if new:
-        for i, embedding in zip(new, model.embed(_tensor(frames[new], device)), strict=True):
-            cache[keys[i]] = embedding
-    return torch.stack([cache[key] for key in keys])
 
 
 def _counted(batches: Iterable[PairBatch], bar: ProgressTask) -> Iterator[PairBatch]:
     for batch in batches:
         yield batch
         bar.advance()
-
-
-def validate(
-    model: MCN, batches: Iterable[PairBatch], *, device: str, max_batches: int | None = None
-) -> ValidationResult:
-    """Loss, accuracy (p > 0.5, i.e. logit > 0) and AUROC over validation batches."""
-    started = time.perf_counter()
-    labels, logits = predict_logits(model, batches, device=device, max_batches=max_batches)
-    accuracy = float(np.mean((logits > 0) == (labels > 0.5))) if labels.size else math.nan
-    return ValidationResult(
-        loss=bce_with_logits(labels, logits),
-        accuracy=accuracy,
-        auroc=auroc(labels > 0.5, logits),
-        examples=int(labels.size),
-        seconds=time.perf_counter() - started,
-    )
-
-
-def calibrate_threshold(
-    model: MCN, batches: Iterable[PairBatch], *, device: str, max_batches: int
-) -> float | None:
-    """Naive classifier: set the cosine threshold to the one that best separates some training
-    pairs (balanced accuracy). Returns it, or None when there were no pairs."""
-    import torch
-
-    from drivelog.train.differentiator import ThresholdHead
-
-    head = model.differentiator
-    assert isinstance(head, ThresholdHead)
-    labels, logits = predict_logits(model, batches, device=device, max_batches=max_batches)
-    if labels.size == 0:
-        return None
-    cosine = logits / head.temperature + float(head.threshold.detach())
-    threshold = best_threshold(labels > 0.5, cosine)
-    with torch.no_grad():
-        head.threshold.fill_(threshold)
-    return threshold
 
 
 # --- the run ---------------------------------------------------------------------------------
@@ -482,10 +102,10 @@ def train_mcn(
 ) -> TrainResult:
     """Train ``config.model`` on ``DATASET``'s pair shards into ``out_dir`` (module docstring;
     under torchrun each rank its share, `drivelog.train.distributed`)."""
+    from drivelog.evaluate.sections import SectionSource
     from drivelog.io.shards import PairReader
     from drivelog.train.distributed import world_from_env
     from drivelog.train.pair_dataset import rank_steps
-    from drivelog.train.sections import SectionSource
 
     train = PairReader(Path(dataset_root), split="train")
     val = PairReader(Path(dataset_root), split="val")
@@ -631,8 +251,8 @@ def _train_on_batches(
 ) -> TrainResult:
     import torch
 
+    from drivelog.model.mcn import build_model
     from drivelog.train import distributed as dist
-    from drivelog.train.model import build_model
 
     started = time.perf_counter()
     out_dir = Path(out_dir)
@@ -665,7 +285,7 @@ def _train_on_batches(
     dist.check_agreement(
         world,
         {
-            "training options": {**_plain_train_config(config), "resume": config.resume},
+            "training options": {**plain_train_config(config), "resume": config.resume},
             "dataset": dataset or {},
             "section-end classes": class_list,
             "batches": getattr(train, "num_batches", None),
@@ -692,9 +312,9 @@ def _train_on_batches(
     run = {"model": model, "optimizer": optimizer, "config": config, "classes": class_list}
     where = {"dataset": dataset, "device": device, "precision": precision}
     if world.distributed:
-        state = _start_ranks(world, out_dir, **run, **where)  # type: ignore[arg-type]
+        state = start_ranks(world, out_dir, **run, **where)  # type: ignore[arg-type]
     else:
-        state = _start(out_dir, **run, **where)  # type: ignore[arg-type]
+        state = start_run(out_dir, **run, **where)  # type: ignore[arg-type]
     wrapped = None
     if world.distributed:
         unused = model.classifier is not None
@@ -712,7 +332,7 @@ def _train_on_batches(
             if stopped == "epochs"
             else (f"step {state.step}", "--max-steps")
         )
-        if world.main and _finish_saved_run(out_dir, state):
+        if world.main and finish_saved_run(out_dir, state):
             warnings.append(f"completed the run's missing {BEST_NAME} from {LAST_NAME}")
         progress.log(
             f"{out_dir}: the run is already complete at {done}; nothing to train (pass a "
@@ -747,8 +367,9 @@ def _train_on_batches(
                         examples=examples, seconds=seconds, partial=True, device=device,
                         progress=progress, oneshot=oneshot,
                     )  # fmt: skip
-                    _save(out_dir, model=model, optimizer=optimizer, config=config, state=state,
-                          metrics=point, classes=class_list, complete=False)  # fmt: skip
+                    save_epoch(out_dir, model=model, optimizer=optimizer, config=config,
+                               state=state, metrics=point, classes=class_list,
+                               complete=False)  # fmt: skip
                     progress.log(_epoch_line(point, timing))
                     model.train()
                 merged = merge_batches(group, class_index)
@@ -815,7 +436,7 @@ def _train_on_batches(
             progress=progress,
             oneshot=oneshot,
         )
-        _save(
+        save_epoch(
             out_dir,
             model=model,
             optimizer=optimizer,
@@ -848,119 +469,10 @@ def _train_on_batches(
     )
 
 
-def _start(
-    out_dir: Path,
-    *,
-    model: MCN,
-    optimizer: torch.optim.Optimizer,
-    config: TrainConfig,
-    classes: list[str],
-    dataset: dict[str, Any] | None,
-    device: str,
-    precision: str,
-    world_size: int = 1,
-) -> _RunState:
-    """Clear what a killed run left, resume (or refuse to overwrite a run) and write
-    ``config.json``; the state to train on from."""
-    last_path = out_dir / LAST_NAME
-    remove_stale_leftovers_of(out_dir)  # what a killed run left half-written
-    state = _RunState(world_size=world_size)
-    if config.resume:
-        state = _resume(last_path, model, optimizer, config, classes, world_size=world_size)
-    elif last_path.exists():
-        raise TrainError(
-            f"{out_dir}: already holds a training run ({LAST_NAME}); pass --resume to continue "
-            f"it, or choose another output folder"
-        )
-    out_dir.mkdir(parents=True, exist_ok=True)
-    record: dict[str, Any] = {
-        "dataset": dataset or {},
-        "model_config": config.model.to_dict(),
-        "train_config": _plain_train_config(config),
-        "classes": classes,
-        "device": device,
-        "precision": precision,
-    }
-    if world_size > 1:
-        record["world_size"] = world_size
-    write_json_atomic(out_dir / CONFIG_NAME, record)
-    return state
-
-
-def _start_ranks(
-    world: World,
-    out_dir: Path,
-    *,
-    model: MCN,
-    optimizer: torch.optim.Optimizer,
-    config: TrainConfig,
-    classes: list[str],
-    dataset: dict[str, Any] | None,
-    device: str,
-    precision: str,
-) -> _RunState:
-    """`_start` on rank 0; the others resume from the bytes of rank 0's ``last.pt``, sent
-    through the process group (their own view of ``out_dir``, if any, is never read). An
-    error of rank 0's is raised on every rank."""
-    import tempfile
-
-    from drivelog.errors import DrivelogError
-    from drivelog.train.distributed import share_from_main
-
-    state, error, data = None, None, None
-    if world.main:
-        try:
-            state = _start(
-                out_dir, model=model, optimizer=optimizer, config=config, classes=classes,
-                dataset=dataset, device=device, precision=precision, world_size=world.world_size,
-            )  # fmt: skip
-            if config.resume:
-                data = (out_dir / LAST_NAME).read_bytes()
-        except DrivelogError as err:
-            error = str(err)
-            share_from_main(world, (error, None))
-            raise
-    error, data = share_from_main(world, (error, data))
-    if world.main:
-        assert state is not None
-        return state
-    if error is not None:
-        raise TrainError(f"rank 0: {error}")
-    if data is None:
-        return _RunState(world_size=world.world_size)
-    with tempfile.TemporaryDirectory(prefix="drivelog-rank-") as folder:
-        path = Path(folder) / LAST_NAME
-        path.write_bytes(data)
-        return _resume(path, model, optimizer, config, classes, world_size=world.world_size)
-
-
 def _known(cls: type[_R], record: dict[str, Any]) -> _R:
     """``cls`` from the keys of ``record`` that are its fields (a log may hold more)."""
     names = {f.name for f in dataclasses.fields(cls)}
     return cls(**{k: v for k, v in record.items() if k in names})
-
-
-@dataclass
-class _RunState:
-    epoch: int = 0  # completed epochs
-    epoch_step: int = 0  # optimizer steps done in the current epoch
-    step: int = 0
-    examples: int = 0
-    log: list[dict[str, Any]] = dataclasses.field(default_factory=list)
-    best: dict[str, Any] = dataclasses.field(default_factory=dict)
-    timings: list[dict[str, Any]] = dataclasses.field(default_factory=list)  # timings.json
-    world_size: int = 1  # processes the run trains on (kept in checkpoints only when > 1)
-
-    def progress(self) -> dict[str, Any]:
-        done = {
-            "epoch": self.epoch,
-            "epoch_step": self.epoch_step,
-            "step": self.step,
-            "examples": self.examples,
-        }
-        if self.world_size > 1:
-            done["world_size"] = self.world_size
-        return done
 
 
 def _budget_spent(config: TrainConfig, step: int, deadline: float | None) -> str:
@@ -976,7 +488,7 @@ def _end_epoch(
     train: PairSource,
     val: PairSource | None,
     config: TrainConfig,
-    state: _RunState,
+    state: RunState,
     *,
     epoch: int,
     losses: list[float],
@@ -987,7 +499,7 @@ def _end_epoch(
     progress: Progress,
     oneshot: OneShotValidation | None = None,
 ) -> tuple[EpochMetrics, EpochTiming]:
-    from drivelog.train.differentiator import ThresholdHead
+    from drivelog.model.differentiator import ThresholdHead
 
     threshold = None
     if model.classifier is not None and config.calibrate_threshold:
@@ -1043,77 +555,6 @@ def _end_epoch(
     return metrics, timing
 
 
-def _save(
-    out_dir: Path,
-    *,
-    model: MCN,
-    optimizer: torch.optim.Optimizer,
-    config: TrainConfig,
-    state: _RunState,
-    metrics: EpochMetrics,
-    classes: list[str],
-    complete: bool,
-) -> None:
-    score = metrics.val_loss if metrics.val_loss is not None else metrics.train_loss
-    improved = not state.best or (
-        not math.isnan(score) and (math.isnan(state.best["loss"]) or score < state.best["loss"])
-    )
-    if metrics.val_oneshot is not None:  # --val-pairs: the highest one-shot score, then loss
-        best = state.best.get("oneshot")
-        improved = (
-            best is None or metrics.val_oneshot > best or (metrics.val_oneshot == best and improved)
-        )
-    if improved:
-        state.best = {"epoch": metrics.epoch, "step": metrics.step, "loss": score}
-        if metrics.val_oneshot is not None:
-            state.best["oneshot"] = metrics.val_oneshot
-    payload: dict[str, Any] = {
-        "model": model,
-        "train_config": config,
-        "optimizer_state": optimizer.state_dict(),
-        "progress": state.progress(),
-        "metrics": state.log,
-        "best": state.best,
-        "classes": classes,
-    }
-    # `last.pt` goes last: it is what a rerun resumes from, so a kill anywhere before it leaves
-    # the previous `last.pt` (or none) and the rerun redoes this epoch, rewriting every file
-    if complete:
-        save_checkpoint(out_dir / EPOCH_CHECKPOINT.format(epoch=metrics.epoch), **payload)
-    if improved:
-        save_checkpoint(out_dir / BEST_NAME, **payload)
-    write_metrics(out_dir, state.log)
-    write_timings(out_dir, {"epochs": state.timings})
-    save_checkpoint(out_dir / LAST_NAME, **payload)
-
-
-def _finish_saved_run(out_dir: Path, state: _RunState) -> bool:
-    """A finished run whose ``best.pt`` is missing (an older drivelog wrote ``last.pt`` first,
-    and a kill between the two left it so): write ``best.pt`` from the checkpoint of
-    the best epoch, ``last.pt`` or ``checkpoints/epoch-NNN.pt``, and the metrics again.
-    Returns whether it had anything to complete."""
-    from drivelog.train.checkpoint import load_payload, save_payload
-
-    best_path = out_dir / BEST_NAME
-    if best_path.is_file() or not state.best:
-        return False
-    candidates = [out_dir / LAST_NAME, out_dir / EPOCH_CHECKPOINT.format(epoch=state.best["epoch"])]
-    for candidate in candidates:
-        if not candidate.is_file():
-            continue
-        data = load_payload(candidate, missing="no such checkpoint")
-        if dict(data.get("progress") or {}).get("step") == state.best.get("step"):
-            save_payload(best_path, data)
-            write_metrics(out_dir, state.log)
-            write_timings(out_dir, {"epochs": state.timings})
-            return True
-    raise TrainError(
-        f"{out_dir}: the run is finished but its {BEST_NAME} (epoch {state.best['epoch']}, "
-        f"step {state.best['step']}) is missing and no checkpoint holds it; use {LAST_NAME}, "
-        f"or train again into a new folder"
-    )
-
-
 def _epoch_line(m: EpochMetrics, timing: EpochTiming) -> str:
     val = (
         f"val loss {m.val_loss:.4f} acc {m.val_accuracy:.3f} auroc "
@@ -1128,152 +569,3 @@ def _epoch_line(m: EpochMetrics, timing: EpochTiming) -> str:
         f"epoch {m.epoch}{part}: step {m.step}, train loss {m.train_loss:.4f}, {val}, "
         f"{timing.examples_per_s:.1f} pairs/s"
     )
-
-
-def _plain_train_config(config: TrainConfig) -> dict[str, Any]:
-    """The training options as stored: no model (stored beside), no ``resume`` (how this
-    invocation started, not what the run trains: a resumed run stores what an uninterrupted one
-    does)."""
-    data = config.to_dict()
-    data.pop("model", None)
-    data.pop("resume", None)
-    return data
-
-
-def _resume(
-    last_path: Path,
-    model: MCN,
-    optimizer: torch.optim.Optimizer,
-    config: TrainConfig,
-    classes: list[str],
-    *,
-    world_size: int = 1,
-) -> _RunState:
-    if not last_path.is_file():
-        raise TrainError(
-            f"{last_path.parent}: nothing to resume (no {LAST_NAME}); drop --resume to start a "
-            f"new run there"
-        )
-    checkpoint = load_checkpoint(last_path)
-    check_same_model(config.model, checkpoint.model_config, where=last_path)
-    saved = dict(checkpoint.train_config)
-    current = _plain_train_config(config)
-    diffs = [
-        f"{name}: now {current.get(name)!r}, the run has {saved.get(name)!r}"
-        for name in sorted(set(current) | set(saved))
-        if name not in RESUMABLE_FIELDS | {"resume"} and current.get(name) != saved.get(name)
-    ]
-    if diffs:
-        raise TrainError(
-            f"{last_path}: --resume with other training options ({'; '.join(diffs)}); use the "
-            f"run's options (see {CONFIG_NAME}) or start a new run"
-        )
-    if checkpoint.classes != classes:
-        raise TrainError(
-            f"{last_path}: the run's section-end classes differ from the dataset's now; the pair "
-            f"shards changed, start a new run"
-        )
-    p = checkpoint.progress
-    trained_on = int(p.get("world_size", 1))
-    if trained_on != world_size:
-        raise TrainError(
-            f"{last_path}: the run trains on {trained_on} process(es), this invocation has "
-            f"{world_size}; resume it with torchrun --nproc-per-node (x --nnodes) giving "
-            f"{trained_on} (1: plain drivelog train), or start a new run"
-        )
-    model.load_state_dict(checkpoint.model_state)
-    optimizer.load_state_dict(checkpoint.optimizer_state)
-    return _RunState(
-        epoch=int(p.get("epoch", 0)),
-        epoch_step=int(p.get("epoch_step", 0)),
-        step=int(p.get("step", 0)),
-        examples=int(p.get("examples", 0)),
-        log=list(checkpoint.metrics),
-        best=dict(checkpoint.best),
-        timings=_earlier_timings(last_path.parent),
-        world_size=world_size,
-    )
-
-
-def _earlier_timings(out_dir: Path) -> list[dict[str, Any]]:
-    """The epoch timings an earlier invocation left in ``timings.json`` (none if it is lost)."""
-    epochs = read_timings(out_dir).get("epochs")
-    return [t for t in epochs if isinstance(t, dict)] if isinstance(epochs, list) else []
-
-
-# --- the metrics log and the curve -----------------------------------------------------------
-
-
-def write_metrics(out_dir: Path, log: list[dict[str, Any]]) -> None:
-    """``metrics.jsonl`` (every record), ``metrics.csv`` (epochs) and ``training-curve.png``."""
-    write_metrics_log(out_dir, log, [f.name for f in dataclasses.fields(EpochMetrics)])
-    plot_training_curve(out_dir / CURVE_PNG, log)
-
-
-def write_metrics_log(out_dir: Path, log: list[dict[str, Any]], columns: Sequence[str]) -> None:
-    """``metrics.jsonl``: every record of ``log``; ``metrics.csv``: the epoch records'
-    ``columns`` (the MCN's and the steering trainer's logs alike)."""
-    with atomic_open(out_dir / METRICS_JSONL, "w") as handle:
-        for record in log:
-            handle.write(json.dumps(record, sort_keys=True) + "\n")
-    buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, fieldnames=list(columns), lineterminator="\n")
-    writer.writeheader()
-    for record in log:
-        if record["kind"] == "epoch":
-            writer.writerow({k: record.get(k) for k in columns})
-    with atomic_open(out_dir / METRICS_CSV, "w") as handle:
-        handle.write(buffer.getvalue())
-
-
-@contextmanager
-def curve_figure(
-    path: Path, log: list[dict[str, Any]], *, loss: str
-) -> Iterator[tuple[Any, Any, list[dict[str, Any]]]]:
-    """A two-panel training curve, written to ``path`` on exit (matplotlib Agg, PNG without a
-    Software stamp: the same log gives the same bytes). The left panel already holds the
-    training loss (each logged step and each epoch's mean; y label ``loss``); yields (left axes,
-    right axes, the log's epoch records) for the caller to draw the rest; then every panel gets
-    a grid and a legend."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg  # the backend stays the caller's
-    from matplotlib.figure import Figure
-
-    steps = [r for r in log if r["kind"] == "step"]
-    epochs = [r for r in log if r["kind"] == "epoch"]
-    figure = Figure(figsize=(10, 4), constrained_layout=True)
-    FigureCanvasAgg(figure)
-    left, right = figure.subplots(1, 2)
-    try:
-        if steps:
-            left.plot([r["step"] for r in steps], [r["loss"] for r in steps], label="train (steps)")
-        left.plot(
-            [r["step"] for r in epochs],
-            [r["train_loss"] for r in epochs],
-            "o-",
-            label="train (epoch)",
-        )
-        left.set(xlabel="optimizer step", ylabel=loss, title="loss")
-        yield left, right, epochs
-        for axes in (left, right):
-            axes.grid(alpha=0.3)
-            if axes.get_legend_handles_labels()[0]:
-                axes.legend()
-        with atomic_path(path) as tmp:
-            figure.savefig(tmp, format="png", dpi=100, metadata={"Software": None})
-    finally:
-        figure.clear()
-
-
-def plot_training_curve(path: Path, log: list[dict[str, Any]]) -> None:
-    """Loss (training steps and validation) and validation accuracy / AUROC over the steps."""
-    with curve_figure(path, log, loss="binary cross-entropy") as (left, right, epochs):
-        val = [r for r in epochs if r.get("val_loss") is not None]
-        if val:
-            steps = [r["step"] for r in val]
-            left.plot(steps, [r["val_loss"] for r in val], "s-", label="validation")
-            right.plot(steps, [r["val_accuracy"] for r in val], "o-", label="val accuracy")
-            auc = [r for r in val if r.get("val_auroc") is not None]
-            right.plot(
-                [r["step"] for r in auc], [r["val_auroc"] for r in auc], "s-", label="val AUROC"
-            )
-        right.set(xlabel="optimizer step", ylim=(0.0, 1.02), title="validation")

@@ -21,7 +21,7 @@ from drivelog.io.memory import read_memory
 from drivelog.io.shards import PairReader, read_frames_manifest, read_pairs_manifest
 from drivelog.label.build import label_drives
 from drivelog.label.config import LabelConfig
-from drivelog.train.checkpoint import load_checkpoint, restore_model
+from drivelog.model.checkpoint import load_checkpoint, restore_model
 
 FORMATS = Path(__file__).resolve().parents[1] / "fixtures" / "formats"
 DRIVE_LOG_V1 = FORMATS / "drive-log-v1"

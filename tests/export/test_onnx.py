@@ -16,13 +16,14 @@ from cli.app import app
 from drivelog.contracts import vehicle as v
 from drivelog.errors import ExportError
 from drivelog.export.onnx import OnnxExportConfig, export_onnx
+from drivelog.model.checkpoint import save_checkpoint
+from drivelog.model.config import PRESETS, model_preset
+from drivelog.model.ensemble import ensemble_members, load_any_scorer
+from drivelog.model.mcn import build_model
 from drivelog.navigate.config import TASKS, SteerTrainConfig
 from drivelog.navigate.steer_checkpoint import load_steer_model, save_steer_checkpoint
 from drivelog.navigate.steer_model import build_steer_model
-from drivelog.train.checkpoint import save_checkpoint
-from drivelog.train.config import PRESETS, TrainConfig, model_preset
-from drivelog.train.ensemble import ensemble_members, load_any_scorer
-from drivelog.train.model import build_model
+from drivelog.train.config import TrainConfig
 from tests.navigate.conftest import Course, tiny_steer_config
 
 RTOL, ATOL = 1e-4, 1e-5  # |onnxruntime - torch| <= RTOL * |torch| + ATOL (fp32 on CPU)

@@ -18,17 +18,18 @@ import pytest
 import torch
 
 from drivelog.contracts.sections import Section
+from drivelog.evaluate.teach import build_memory
 from drivelog.io.drive_log import read_model_frames
 from drivelog.io.memory import Memory
 from drivelog.label import LabelConfig, label_drives
+from drivelog.model.checkpoint import save_checkpoint
+from drivelog.model.config import MCNConfig
+from drivelog.model.mcn import build_model
 from drivelog.navigate.config import SteerModelConfig
 from drivelog.navigate.steer_checkpoint import save_steer_checkpoint
 from drivelog.navigate.steer_model import build_steer_model
 from drivelog.pairs import PairsConfig, build_pairs
-from drivelog.train.checkpoint import save_checkpoint
-from drivelog.train.config import MCNConfig, TrainConfig
-from drivelog.train.model import build_model
-from drivelog.train.teach import build_memory
+from drivelog.train.config import TrainConfig
 from tests.factories import course_runs, make_drive_log, steering_profile
 
 torch.set_num_threads(1)
@@ -157,9 +158,9 @@ def centred_mcn_checkpoint(
     """The tiny MCN with its output bias moved so that the median logit over the repeat run's
     windows (against every memory entry) is 0: p crosses 0.5 often, so the real model switches
     at frames that depend on its every output."""
-    from drivelog.train.checkpoint import load_checkpoint, restore_model
-    from drivelog.train.evaluate import frame_windows
-    from drivelog.train.scorers import MCNScorer
+    from drivelog.evaluate.one_shot import frame_windows
+    from drivelog.model.checkpoint import load_checkpoint, restore_model
+    from drivelog.model.mcn_scorer import MCNScorer
 
     model = restore_model(load_checkpoint(mcn_checkpoint))
     scorer = MCNScorer(model)

@@ -10,19 +10,14 @@ import pytest
 import torch
 
 from drivelog.errors import NavigateError, TrainError
+from drivelog.evaluate.one_shot import RepeatRun, SwitchTiming, evaluate_loaded, load_repeat_run
 from drivelog.io.drive_log import DriveLogReader
 from drivelog.io.memory import Memory
+from drivelog.model.mcn import build_model
+from drivelog.model.mcn_scorer import load_scorer
 from drivelog.navigate import Navigator, NavigatorConfig, NavigatorState
 from drivelog.navigate.steer_checkpoint import load_steer_model
 from drivelog.navigate.steer_model import build_steer_model
-from drivelog.train.evaluate import (
-    RepeatRun,
-    SwitchTiming,
-    evaluate_loaded,
-    load_repeat_run,
-)
-from drivelog.train.model import build_model
-from drivelog.train.scorers import load_scorer
 from tests.navigate.conftest import (
     HEIGHT,
     WIDTH,
@@ -115,7 +110,7 @@ def test_an_ensemble_file_drives_the_navigator(
     """`repeat --model ensemble.json`: two copies of one model switch where the model does."""
     import shutil
 
-    from drivelog.train.ensemble import save_ensemble
+    from drivelog.model.ensemble import save_ensemble
 
     members = []
     for k in range(2):

@@ -13,7 +13,9 @@ from mcap.reader import make_reader
 from drivelog.contracts.drive_log import CONTROL_TOPIC, image_topic
 from drivelog.contracts.sections import Section
 from drivelog.errors import NavigateError
+from drivelog.evaluate.one_shot import SwitchTiming, evaluate_loaded, load_repeat_run
 from drivelog.io.drive_log import DriveLogReader
+from drivelog.model.mcn_scorer import load_scorer
 from drivelog.navigate.repeat import (
     COMMAND_TOPIC,
     REPEAT_METADATA_NAME,
@@ -23,8 +25,6 @@ from drivelog.navigate.repeat import (
     repeat_drive_log,
     score_sections,
 )
-from drivelog.train.evaluate import SwitchTiming, evaluate_loaded, load_repeat_run
-from drivelog.train.scorers import load_scorer
 from tests.navigate.conftest import HEIGHT, TRUE_SECTIONS, WIDTH, Course
 
 

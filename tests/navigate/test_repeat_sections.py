@@ -12,14 +12,14 @@ from typer.testing import CliRunner
 
 from cli.app import app
 from drivelog.errors import NavigateError
+from drivelog.evaluate.sections import SectionSource
+from drivelog.evaluate.teach import build_memory
 from drivelog.io.dataset import read_dataset, write_dataset
 from drivelog.io.memory import write_memory
+from drivelog.model.mcn_scorer import load_scorer
 from drivelog.navigate.navigator import Navigator
 from drivelog.navigate.repeat import repeat_drive_log
 from drivelog.navigate.steer_checkpoint import load_steer_model
-from drivelog.train.scorers import load_scorer
-from drivelog.train.sections import SectionSource
-from drivelog.train.teach import build_memory
 from tests.factories import make_drive_log, steering_profile
 from tests.navigate.conftest import COURSE, HEIGHT, WIDTH, Course
 

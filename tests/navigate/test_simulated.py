@@ -7,13 +7,13 @@ from pathlib import Path
 
 import pytest
 
+from drivelog.evaluate.metric import MetricConfig
+from drivelog.evaluate.one_shot import SwitchTiming, load_repeat_run, task_switches
+from drivelog.evaluate.teach import build_memory
 from drivelog.io.drive_log import DriveLogReader
 from drivelog.navigate import Navigator
 from drivelog.navigate.repeat import repeat_drive_log
 from drivelog.navigate.steer_checkpoint import load_steer_model
-from drivelog.train.evaluate import SwitchTiming, load_repeat_run, task_switches
-from drivelog.train.metric import MetricConfig
-from drivelog.train.teach import build_memory
 from tests.navigate.conftest import HEIGHT, WIDTH, OracleScorer
 
 pytestmark = pytest.mark.slow

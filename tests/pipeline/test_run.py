@@ -20,7 +20,7 @@ from cli.app import app
 from drivelog.io.dataset import read_dataset
 from drivelog.io.drive_log import DriveLogReader
 from drivelog.io.shards import PairReader
-from drivelog.train.scorers import load_scorer
+from drivelog.model.mcn_scorer import load_scorer
 from tests.signals import default_sigint
 
 pytestmark = pytest.mark.slow

@@ -132,15 +132,15 @@ def _taught_tub(root: Path) -> tuple[Path, Path, Path]:
     the tub (the median logit of its windows against the memory is 0, so p crosses 0.5 often)."""
     import torch
 
+    from drivelog.evaluate.one_shot import frame_windows
     from drivelog.io.drive_log import read_model_frames
     from drivelog.io.memory import read_memory
+    from drivelog.model.checkpoint import save_checkpoint
+    from drivelog.model.mcn import build_model
+    from drivelog.model.mcn_scorer import MCNScorer
     from drivelog.navigate.steer_checkpoint import save_steer_checkpoint
     from drivelog.navigate.steer_model import build_steer_model
-    from drivelog.train.checkpoint import save_checkpoint
     from drivelog.train.config import TrainConfig
-    from drivelog.train.evaluate import frame_windows
-    from drivelog.train.model import build_model
-    from drivelog.train.scorers import MCNScorer
     from tests.navigate.conftest import tiny_mcn_config, tiny_steer_config
 
     tub = shutil.copytree(TUB, root / "tub")

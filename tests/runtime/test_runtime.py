@@ -146,11 +146,11 @@ def test_with_a_tight_progress_gate_both_navigators_and_the_replay_switch_at_the
     """The gate (issue 18) is one rule: a memory whose gate opens 8 taught frames before each
     end changes where the centred model switches, the same way in the torch navigator, the
     torch-free runtime and eval's closed-loop replay."""
+    from drivelog.evaluate.one_shot import evaluate_loaded, load_repeat_run
+    from drivelog.evaluate.progress_gate import GateConfig
+    from drivelog.evaluate.teach import build_memory
     from drivelog.io.memory import write_memory
-    from drivelog.train.evaluate import evaluate_loaded, load_repeat_run
-    from drivelog.train.progress import GateConfig
-    from drivelog.train.scorers import load_scorer
-    from drivelog.train.teach import build_memory
+    from drivelog.model.mcn_scorer import load_scorer
 
     memory = build_memory(
         course.teach, height=16, width=24, gate=GateConfig(open_frames=8, start_slack=4)

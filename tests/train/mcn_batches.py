@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from drivelog.io.shards import PairBatch
-from drivelog.train.config import MCNConfig
+from drivelog.model.config import MCNConfig
 
 WINDOW = 10
 END = 15

@@ -21,9 +21,9 @@ from drivelog.errors import TrainError
 from drivelog.io.shards import PairReader
 from drivelog.label import LabelConfig, label_drives
 from drivelog.pairs import PairsConfig, build_pairs
+from drivelog.train.core import epoch_seed
 from drivelog.train.distributed import World, check_agreement, session, share_from_main
 from drivelog.train.pair_dataset import rank_batch_indices
-from drivelog.train.training import epoch_seed
 from tests.factories import course_runs
 
 BIN = Path(sys.executable).parent

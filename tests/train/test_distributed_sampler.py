@@ -14,6 +14,7 @@ from drivelog.errors import TrainError
 from drivelog.io.shards import PairReader
 from drivelog.label import LabelConfig, label_drives
 from drivelog.pairs import PairsConfig, build_pairs
+from drivelog.train.core import epoch_seed
 from drivelog.train.distributed import SINGLE, World, world_from_env
 from drivelog.train.pair_dataset import (
     PairBatches,
@@ -23,7 +24,6 @@ from drivelog.train.pair_dataset import (
     rank_batch_indices,
     rank_steps,
 )
-from drivelog.train.training import epoch_seed
 from tests.factories import course_runs
 
 

@@ -12,14 +12,16 @@ import pytest
 import torch
 
 from drivelog.errors import TrainError
+from drivelog.evaluate.one_shot import evaluate_one_shot
+from drivelog.evaluate.sections import SectionSource
 from drivelog.label import LabelConfig, label_drives
+from drivelog.model.checkpoint import load_checkpoint
+from drivelog.model.config import model_preset
+from drivelog.model.mcn_scorer import load_scorer
 from drivelog.pairs import PairsConfig, build_pairs
-from drivelog.train.checkpoint import load_checkpoint
-from drivelog.train.config import TrainConfig, model_preset
-from drivelog.train.evaluate import evaluate_one_shot
-from drivelog.train.scorers import load_scorer
-from drivelog.train.sections import SectionSource
-from drivelog.train.training import BEST_NAME, METRICS_JSONL, train_mcn
+from drivelog.train.config import TrainConfig
+from drivelog.train.core import BEST_NAME, METRICS_JSONL
+from drivelog.train.training import train_mcn
 from tests.factories import course_runs
 
 torch.set_num_threads(1)

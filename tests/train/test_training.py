@@ -14,22 +14,15 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from drivelog.errors import TrainError
-from drivelog.train.checkpoint import load_checkpoint
-from drivelog.train.config import PRESETS, TrainConfig
-from drivelog.train.naive import best_threshold, collect_classes, section_end_rows
-from drivelog.train.training import (
-    BEST_NAME,
-    CURVE_PNG,
-    LAST_NAME,
-    METRICS_CSV,
-    METRICS_JSONL,
-    auroc,
-    bce_with_logits,
-    group_batches,
-    merge_batches,
-    train_on_batches,
-    train_step,
-)
+from drivelog.model.checkpoint import load_checkpoint
+from drivelog.model.config import PRESETS
+from drivelog.model.naive import best_threshold, collect_classes, section_end_rows
+from drivelog.train.batches import group_batches, merge_batches
+from drivelog.train.config import TrainConfig
+from drivelog.train.core import BEST_NAME, CURVE_PNG, LAST_NAME, METRICS_CSV, METRICS_JSONL
+from drivelog.train.step import train_step
+from drivelog.train.training import train_on_batches
+from drivelog.train.validation import auroc, bce_with_logits
 from tests.train.mcn_batches import SyntheticPairs, tiny_config
 
 torch.set_num_threads(1)
@@ -117,7 +110,7 @@ def test_positive_weight_scales_the_loss_of_positives() -> None:
     assert 0 < merged.label.sum() < merged.label.size  # positives and negatives
 
     def step(weight: float) -> tuple[float, torch.Tensor]:
-        from drivelog.train.model import build_model
+        from drivelog.model.mcn import build_model
 
         model = build_model(tiny_config(), seed=0)
         optimizer = torch.optim.SGD(model.parameters(), lr=0.0)
@@ -250,12 +243,12 @@ class _Killed(BaseException):
 def test_a_run_killed_while_saving_reruns_to_the_uninterrupted_files(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, epoch: int, dies_before: str
 ) -> None:
-    import drivelog.train.training as training
+    import drivelog.train.run_state as run_state
 
     straight = tmp_path / "straight"
     train_on_batches(TRAIN, VAL, straight, _config(epochs=2))
     run = tmp_path / "run"
-    real_save, real_metrics = training.save_checkpoint, training.write_metrics
+    real_save, real_metrics = run_state.save_checkpoint, run_state.write_metrics
     saves: list[str] = []
 
     def dying(name: str) -> None:
@@ -272,8 +265,8 @@ def test_a_run_killed_while_saving_reruns_to_the_uninterrupted_files(
         dying(METRICS_JSONL)
         real_metrics(out_dir, log)  # type: ignore[arg-type]
 
-    monkeypatch.setattr(training, "save_checkpoint", save)
-    monkeypatch.setattr(training, "write_metrics", metrics)
+    monkeypatch.setattr(run_state, "save_checkpoint", save)
+    monkeypatch.setattr(run_state, "write_metrics", metrics)
     with pytest.raises(_Killed):
         train_on_batches(TRAIN, VAL, run, _config(epochs=2))
     monkeypatch.undo()
@@ -407,8 +400,8 @@ def test_cuda_is_refused_when_absent(tmp_path: Path) -> None:
 
 
 def test_validation_embeds_each_distinct_frame_once() -> None:
-    from drivelog.train.model import build_model
-    from drivelog.train.training import predict_logits
+    from drivelog.model.mcn import build_model
+    from drivelog.train.validation import predict_logits
 
     model = build_model(tiny_config(), seed=0).eval()
     batches = VAL.batches(seed=0)
@@ -436,7 +429,7 @@ def test_machine_settings() -> None:
     import sys
 
     from drivelog.allocator import keep_freed_memory
-    from drivelog.train.training import native_bf16, resolve_precision
+    from drivelog.train.core import native_bf16, resolve_precision
 
     assert keep_freed_memory() is sys.platform.startswith("linux")
     assert resolve_precision("fp32", "cpu") == "fp32"

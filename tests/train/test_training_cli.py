@@ -8,7 +8,7 @@ from typer.testing import CliRunner
 
 from cli.app import app
 from cli.commands.train import ModelName, TrainGroup, train_app
-from drivelog.train.config import PRESETS
+from drivelog.model.config import PRESETS
 
 
 def test_the_group_defaults_to_the_mcn() -> None:

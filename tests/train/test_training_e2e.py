@@ -15,10 +15,12 @@ from cli.app import app
 from drivelog.errors import TrainError
 from drivelog.io.shards import PairReader
 from drivelog.label import LabelConfig, label_drives
+from drivelog.model.config import model_preset
+from drivelog.model.mcn_scorer import load_scorer
 from drivelog.pairs import PairsConfig, build_pairs
-from drivelog.train.config import TrainConfig, model_preset
-from drivelog.train.scorers import load_scorer
-from drivelog.train.training import LAST_NAME, train_mcn
+from drivelog.train.config import TrainConfig
+from drivelog.train.core import LAST_NAME
+from drivelog.train.training import train_mcn
 from tests.factories import course_runs
 
 torch.set_num_threads(1)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from drivelog.train.checkpoint import load_checkpoint
+from drivelog.model.checkpoint import load_checkpoint
 from drivelog.train.config import TrainConfig
 from drivelog.train.training import train_on_batches
 from drivelog.train.views import Camera, ViewConfig, apply_camera, two_views, view_rng
