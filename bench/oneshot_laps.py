@@ -33,7 +33,7 @@ heading rule, every ordered pair of its first ``--real-passes`` ok passes, with 
 detectors (never trained on it).
 
 Prints ONE table: per split and detector, mean, median and pairs passing (every section passed,
-SPEC §8; a pass can score under 0.5 when its sections pass with low accuracies). The same
+docs/spec.md §8; a pass can score under 0.5 when its sections pass with low accuracies). The same
 options and seed give the same table. The MCN's best.pt is chosen by the one-shot score on
 session r2 (``--val-pairs``; ``--no-val-oneshot``: by the pair split). The naive classifier
 trains ``--naive-steps`` (default a third of the MCN's). On the 2-core EPYC with other work

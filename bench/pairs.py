@@ -92,7 +92,7 @@ def paper_sections(courses: int = 13, runs: int = 3, sections: int = 12) -> pd.D
 
 
 def naive_pairs(sections: pd.DataFrame, seed: int = 0) -> list[tuple[Any, ...]]:
-    """SPEC §5 in plain Python loops: the way one writes it first."""
+    """docs/spec.md §5 in plain Python loops: the way one writes it first."""
     rnd = random.Random(seed)
     out: list[tuple[Any, ...]] = []
     for (course, j), rows in sections.groupby(["course_id", "section_index"], sort=True):

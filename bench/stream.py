@@ -2,11 +2,12 @@
 
     .venv/bin/python bench/stream.py [--quick] [--checkpoint CKPT]
 
-The vehicle's loop (SPEC §7): for each new camera frame, the probability that the last 10 frames
-are the end of the current section. The naive way runs the extractor on all 20 images (10 reference,
-10 live) for every frame; `StreamingDetector` embeds the reference once per section and each live
-frame once, keeping the last 10 embeddings. Same model, same frames, same process. The vehicle runs
-at 15 fps; the target is >= 300. The last row adds the JPEG decode of both eyes at 1/8 in the DCT.
+The vehicle's loop (docs/spec.md §7): for each new camera frame, the probability that the last 10
+frames are the end of the current section. The naive way runs the extractor on all 20 images (10
+reference, 10 live) for every frame; `StreamingDetector` embeds the reference once per section and
+each live frame once, keeping the last 10 embeddings. Same model, same frames, same process. The
+vehicle runs at 15 fps; the target is >= 300. The last row adds the JPEG decode of both eyes at 1/8
+in the DCT.
 """
 
 from __future__ import annotations

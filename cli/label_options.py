@@ -19,7 +19,7 @@ import typer
 from drivelog.label.config import Calibration, LabelConfig, Rule
 
 _D = LabelConfig()
-SPLIT_PANEL = "Splitting (SPEC §2 defaults)"
+SPLIT_PANEL = "Splitting (docs/spec.md §2 defaults)"
 OPTIONS_PANEL = "Options for real, noisy steering (all off by default)"
 HEADING_PANEL = "Heading rule (--rule heading: pulsed and weak steering)"
 
@@ -27,8 +27,8 @@ RuleOption = Annotated[
     Rule,
     typer.Option(
         help=(
-            "paper: SPEC §2's frame thresholds. heading: turns from the heading the steering "
-            "integrates to, for pulsed (tapped) or weak steering."
+            "paper: docs/spec.md §2's frame thresholds. heading: turns from the heading the "
+            "steering integrates to, for pulsed (tapped) or weak steering."
         ),
         case_sensitive=False,
         rich_help_panel=SPLIT_PANEL,

@@ -49,7 +49,7 @@ TEACH_HELP = (
     "open: 'in gate'). A section marked NO may switch early; re-teach it with a more "
     "distinctive end.\n\n"
     + SECTIONS_HELP.format(
-        default="by the paper's rule (SPEC §2)", record="the memory's meta (key sections)"
+        default="by the paper's rule (docs/spec.md §2)", record="the memory's meta (key sections)"
     )
     + "\n\n"
     "Examples:\n\n"
@@ -61,9 +61,9 @@ TEACH_HELP = (
     "10 --min-section-frames 25"
 )
 EVAL_HELP = (
-    "One-shot test detectors the way the paper does (SPEC §8): teach on run A, stream run B.\n\n"
-    "For every frame of the repeat run with 10 frames behind it, the detector scores the live "
-    "window against the memory entry of the section the frame belongs to; the paper's metric "
+    "One-shot test detectors the way the paper does (docs/spec.md §8): teach on run A, stream run "
+    "B.\n\nFor every frame of the repeat run with 10 frames behind it, the detector scores the "
+    "live window against the memory entry of the section the frame belongs to; the paper's metric "
     "scores the result (per section: body accuracy, end accuracy, failure, trigger success, "
     "first trigger frame; a score above 0.5 means every section passed). The closed-loop "
     "replay then drives the queue as the vehicle would (5 frames above 0.5 load the next "
@@ -76,7 +76,7 @@ EVAL_HELP = (
     + SECTIONS_HELP.format(
         default=(
             "a --teach memory's pair by the source it was taught with, other pairs by the "
-            "paper's rule (SPEC §2)"
+            "paper's rule (docs/spec.md §2)"
         ),
         record="results.json (sections) and each run's JSON (sections_source)",
     )
@@ -99,7 +99,7 @@ STUDY_HELP = (
     "drivelog study dataset --grid examples/study.toml -o study-out"
 )
 
-_METRIC = "The metric (SPEC §8; the defaults are the paper's)"
+_METRIC = "The metric (docs/spec.md §8; the defaults are the paper's)"
 # `MetricConfig`'s defaults, written out so `drivelog --help` need not import numpy (a test
 # checks that they agree).
 METRIC_DEFAULTS = {"end_frames": 15, "buffer_frames": 15, "trigger_frames": 5}
@@ -470,7 +470,7 @@ def _print_table(table: EvalTable) -> None:
     from ..progress import stdout
 
     names = [p.label for p in table.pairs]
-    summary = Table(title="one-shot score (SPEC §8): > 0.5 = every section passed")
+    summary = Table(title="one-shot score (docs/spec.md §8): > 0.5 = every section passed")
     summary.add_column("detector")
     for column in (*names, "mean", "passed"):
         summary.add_column(column, justify="right")

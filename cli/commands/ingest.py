@@ -42,7 +42,7 @@ class TimeSource(StrEnum):
 
 _MAP = "Mapping (default: auto-detect; a mapping file, then these flags)"
 _IDS = "Names"
-_SYNC = "Synchronisation (SPEC §1)"
+_SYNC = "Synchronisation (docs/spec.md §1)"
 _OUT = "Output"
 
 INGEST_HELP = (

@@ -46,7 +46,7 @@ _D = LabelConfig()
 LABEL_HELP = (
     "Label drive logs: every frame left, right or straight, every run split into "
     "sections.\n\n"
-    "Thresholds are SPEC §2's (a turn = frames beyond +-25 that peak at +-90 or more; a "
+    "Thresholds are docs/spec.md §2's (a turn = frames beyond +-25 that peak at +-90 or more; a "
     "section end = its last 15 frames; the training buffer = the 10 before). All runs of "
     "a course must give the same sequence of directions; runs that disagree are listed "
     "and left out of pairing. Writes a dataset (meta/info.json, meta/drives.parquet, "
@@ -291,7 +291,7 @@ def _print_summary(result: LabelResult) -> None:
     if config.refine_ends:
         parts.append(f"--refine-ends moved {changes['refine_ends']} section ends")
     stdout.print(
-        "options: " + ("; ".join(parts) if parts else "none (the paper's rule, SPEC §2)"),
+        "options: " + ("; ".join(parts) if parts else "none (the paper's rule, docs/spec.md §2)"),
         markup=False,
         highlight=False,
     )

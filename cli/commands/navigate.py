@@ -37,12 +37,12 @@ if TYPE_CHECKING:
     from drivelog.navigate.repeat import RepeatResult
     from drivelog.navigate.steer_training import SteerTrainResult
 
-_MODEL = "Model (SPEC §9)"
+_MODEL = "Model (docs/spec.md §9)"
 _DATA = "Data"
 
 STEER_HELP = (
-    "Train the task networks (SPEC §9): one steering regressor per task (left, right, straight) "
-    "from a dataset's model-size frames, or one network conditioned on the task (--arch "
+    "Train the task networks (docs/spec.md §9): one steering regressor per task (left, right, "
+    "straight) from a dataset's model-size frames, or one network conditioned on the task (--arch "
     "conditioned), so the two can be compared.\n\n"
     "Frames come from the frame shards (`drivelog pairs build`), steering and tasks from the "
     "dataset's frame table (a frame's task = its section's direction). Mirror augmentation "
@@ -244,7 +244,7 @@ def train_steer_command(  # noqa: PLR0917 - typer maps every flag to an argument
         bool,
         typer.Option(
             "--mirror/--no-mirror",
-            help="Mirrored frames (negated steering) train the opposite task (SPEC §3).",
+            help="Mirrored frames (negated steering) train the opposite task (docs/spec.md §3).",
             rich_help_panel=_DATA,
         ),
     ] = True,
@@ -429,7 +429,7 @@ def repeat(  # noqa: PLR0917 - typer maps every flag to an argument
         float, typer.Option(help="MCN probability that counts towards a trigger.")
     ] = REPEAT_FLOAT_DEFAULTS["threshold"],
     end_frames: Annotated[
-        int, typer.Option(help="Section end E_j = its last N frames (SPEC §8).", min=1)
+        int, typer.Option(help="Section end E_j = its last N frames (docs/spec.md §8).", min=1)
     ] = REPEAT_DEFAULTS["end_frames"],
     buffer_frames: Annotated[
         int,

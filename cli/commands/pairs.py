@@ -22,16 +22,16 @@ pairs_app = typer.Typer(
     cls=_PairsGroup,
     name="pairs",
     help=(
-        "Training pairs (SPEC §5) from a labelled dataset: model-size frame shards, augmented "
-        "courses and an index of (reference window, test window, label) pairs.\n\n"
+        "Training pairs (docs/spec.md §5) from a labelled dataset: model-size frame shards, "
+        "augmented courses and an index of (reference window, test window, label) pairs.\n\n"
         "`drivelog pairs DATASET` is `drivelog pairs build DATASET`."
     ),
     no_args_is_help=True,
 )
 
 _D = PairsConfig()
-_PAIRING = "Pairing (SPEC §5 defaults)"
-_AUGMENT = "Augmenters (SPEC §3)"
+_PAIRING = "Pairing (docs/spec.md §5 defaults)"
+_AUGMENT = "Augmenters (docs/spec.md §3)"
 _FRAMES = "Frames and engines"
 
 Dataset = Annotated[
@@ -109,8 +109,8 @@ def build(  # noqa: PLR0917 - typer maps every flag to an argument
         typer.Option(
             help="Let a positive's test window end up to this many frames before the last "
             "window of the section end (keeping 10 - N frames in it): the live windows of a "
-            "vehicle entering the end, which the metric scores. 0 = SPEC §5 (windows wholly "
-            "inside the end).",
+            "vehicle entering the end, which the metric scores. 0 = docs/spec.md §5 (windows "
+            "wholly inside the end).",
             rich_help_panel=_PAIRING,
         ),
     ] = _D.positive_lead,
@@ -139,8 +139,8 @@ def build(  # noqa: PLR0917 - typer maps every flag to an argument
     frame_zstd_level: Annotated[
         int,
         typer.Option(
-            help="zstd level of the frame shards: keep it low (PERF-NOTES); 0 = uncompressed, "
-            "-1..-7 = zstd's fast levels.",
+            help="zstd level of the frame shards: keep it low (docs/performance.md); 0 = "
+            "uncompressed, -1..-7 = zstd's fast levels.",
             rich_help_panel=_FRAMES,
         ),
     ] = _D.frame_zstd_level,
@@ -241,7 +241,7 @@ def stats(
     dataset: Dataset,
     by: Annotated[str, typer.Option(help="section (a row each) or course.")] = "section",
 ) -> None:
-    """Pair counts per course, section and kind, checked against SPEC §5's formula.
+    """Pair counts per course, section and kind, checked against docs/spec.md §5's formula.
 
     Sections whose body is too short for a negative are listed. Exit 3 when a count differs
     from the formula (positives = (6 x runs)^2, negatives = 2 x positives).
@@ -322,7 +322,9 @@ def stats(
                 "yes" if s.matches else "NO",
             )
     stdout.print(table)
-    stdout.print(f"SPEC §5: {report.formula()}", markup=False, highlight=False, soft_wrap=True)
+    stdout.print(
+        f"docs/spec.md §5: {report.formula()}", markup=False, highlight=False, soft_wrap=True
+    )
     if report.without_negatives:
         stdout.print(
             f"{len(report.without_negatives)} section(s) without negatives (body shorter than "
@@ -337,7 +339,7 @@ def stats(
         for s in report.mismatches:
             stderr.print(
                 f"warning: {s.course_id} section {s.section_index}: {s.positives} positives, "
-                f"{s.all_negatives} negatives; SPEC §5 gives {s.expected_positives} and "
+                f"{s.all_negatives} negatives; docs/spec.md §5 gives {s.expected_positives} and "
                 f"{s.expected_negatives}",
                 markup=False,
                 highlight=False,

@@ -30,7 +30,9 @@ def _summary(result: object) -> None:
         )
     stdout.print(stages)
     for name, data in result.records.get("eval", {}).get("sets", {}).items():
-        table = Table(title=f"one-shot score, {name} (SPEC §8; >= 0.5 = every section passed)")
+        table = Table(
+            title=f"one-shot score, {name} (docs/spec.md §8; >= 0.5 = every section passed)"
+        )
         table.add_column("detector")
         for pair in data["pairs"]:
             table.add_column(pair, justify="right")
@@ -72,7 +74,7 @@ def register(app: typer.Typer) -> None:
 
         Simulates 24 office courses x 3 runs spread over 8 office buildings for training and a
         lab building never seen in training (2 courses x 2 runs, clean and perturbed: dim
-        light, camera turned 4 degrees) for one-shot testing; labels the sections (SPEC §2),
+        light, camera turned 4 degrees) for one-shot testing; labels the sections (docs/spec.md §2),
         builds pairs (mirror, near-negatives, negatives reaching back, positives entering the
         end), trains an ensemble of three Manager Classifier Networks on the CPU, calibrates
         the SeqSLAM baseline and trains the naive classifier, teaches and repeats every test

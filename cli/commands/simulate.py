@@ -282,7 +282,8 @@ def simulate(  # noqa: PLR0917 - typer maps every flag to an argument
         float,
         typer.Option(
             help="Sweep this share (0-1) of a course's corners at 45-70 % of full lock instead "
-            "of a sharp turn (the same corners in every run and lap): turns SPEC's rule misses.",
+            "of a sharp turn (the same corners in every run and lap): turns docs/spec.md's rule "
+            "misses.",
             rich_help_panel=_REAL,
         ),
     ] = _D.gentle_turns,

@@ -36,7 +36,7 @@ if TYPE_CHECKING:
     from drivelog.train.epochs import TrainResult
 
 _D = TrainConfig()
-_MODEL = "Model (SPEC §6; defaults: the preset's)"
+_MODEL = "Model (docs/spec.md §6; defaults: the preset's)"
 
 TRAIN_HELP = (
     "Train section-end detectors. Without a subcommand, `drivelog train DATASET -o RUN` "
@@ -214,7 +214,7 @@ def train_mcn_command(  # noqa: PLR0917 - typer maps every flag to an argument
     positive_weight: Annotated[
         float,
         typer.Option(
-            help="Weight of a positive pair in the loss (1.0, the paper's; 2.0 weighs SPEC "
+            help="Weight of a positive pair in the loss (1.0, the paper's; 2.0 weighs docs/spec.md "
             "§5's two negatives per positive equally).",
             rich_help_panel=TRAINING_PANEL,
         ),

@@ -126,7 +126,7 @@ def camera_frame_id(camera: str) -> str:
 class SteeringCalibration:
     """Raw steering values at full left, centre and full right (any units, either orientation).
 
-    Normalisation (SPEC §2) is piecewise linear through these three points onto
+    Normalisation (docs/spec.md §2) is piecewise linear through these three points onto
     -100 (full left) .. 0 .. +100 (full right), clipped to [-100, 100].
     """
 
@@ -210,7 +210,7 @@ class CameraModel:
 
 @dataclass(frozen=True, slots=True)
 class SyncStats:
-    """What synchronisation kept and lost (SPEC §1). Counts are frames or messages."""
+    """What synchronisation kept and lost (docs/spec.md §1). Counts are frames or messages."""
 
     images_in: dict[str, int] = field(default_factory=dict)  # per camera, as read from the source
     frames_out: int = 0

@@ -1,4 +1,4 @@
-"""The one-shot memory queue that `drivelog teach` writes (SPEC §7), format version 2.
+"""The one-shot memory queue that `drivelog teach` writes (docs/spec.md §7), format version 2.
 
 One ``.npz`` file (numpy, ``allow_pickle=False``) with:
 

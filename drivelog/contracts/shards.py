@@ -13,9 +13,10 @@ Format version 1.
       cache/                              memory-mapped frame arrays built from the shards
 
 Pixels: ``C x H x W`` uint8, row-major, channels camera-major in RGB order: ``[L.R, L.G, L.B, R.R,
-R.G, R.B]`` for stereo (C = 6), ``[R, G, B]`` for mono (C = 3). Default H x W = 47 x 84 (SPEC §4).
+R.G, R.B]`` for stereo (C = 6), ``[R, G, B]`` for mono (C = 3). Default H x W = 47 x 84
+(docs/spec.md §4).
 
-Augmented courses are courses of their own (SPEC §3) with ids derived from the original:
+Augmented courses are courses of their own (docs/spec.md §3) with ids derived from the original:
 ``<course>+mirror``, ``<course>+crop``, ``<course>+mirror+crop``; `augmented_course_id` builds them.
 
 A window is 10 consecutive frames ``[start, start + 10)`` of one run. A pair row holds indexes only,
@@ -69,7 +70,8 @@ class Split(StrEnum):
 
 
 def augmented_course_id(course_id: str, augmentation: Augmentation) -> str:
-    """The id of an augmented copy of a course (SPEC §3: its own id, derived from the original)."""
+    """The id of an augmented copy of a course (docs/spec.md §3: its own id, derived from the
+    original)."""
     if augmentation is Augmentation.NONE:
         return course_id
     return f"{course_id}+{augmentation.value}"

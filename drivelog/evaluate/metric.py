@@ -1,4 +1,4 @@
-"""The one-shot metric (SPEC §8; the paper's §5.1 and its appendix "Performance Metric").
+"""The one-shot metric (docs/spec.md §8; the paper's §5.1 and its appendix "Performance Metric").
 
 `score_one_shot` scores the open-loop simulation of a repeat run: one prediction ``p_i`` per frame
 of the run (the probability that frames ``i-9 .. i`` are the end of the section frame ``i`` belongs
@@ -269,7 +269,7 @@ def score_one_shot(
     *,
     config: MetricConfig | None = None,
 ) -> OneShotReport:
-    """Score a repeat run's open-loop predictions by SPEC §8 (the paper's one-shot metric).
+    """Score a repeat run's open-loop predictions by docs/spec.md §8 (the paper's one-shot metric).
 
     ``predictions``: one probability per frame of the repeat run, NaN where a frame has no
     prediction (the first 9 frames: no 10-frame history); NaN frames are left out of every sum

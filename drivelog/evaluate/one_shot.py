@@ -1,4 +1,5 @@
-"""One-shot evaluation (SPEC §7, §8): the open-loop simulation, the metric and the queue replay.
+"""One-shot evaluation (docs/spec.md §7, §8): the open-loop simulation, the metric and the queue
+replay.
 
 Open loop (the paper's simulated one-shot test): the memory comes from run A (teach), run B
 (repeat) is streamed; for every frame ``i`` of B with 10 frames behind it, ``p_i`` is the
@@ -8,8 +9,8 @@ IN RUN B, against that section's memory entry. Every frame of B is embedded once
 The predictions are scored by `drivelog.evaluate.metric.score_one_shot`.
 
 Closed loop (what the vehicle would do): start at queue entry 0; score the live window against the
-CURRENT entry only; a trigger (5 consecutive frames with p > 0.5, SPEC §7) loads the next entry;
-stop when the queue is empty. Each task switch is compared with the true end of its section.
+CURRENT entry only; a trigger (5 consecutive frames with p > 0.5, docs/spec.md §7) loads the next
+entry; stop when the queue is empty. Each task switch is compared with the true end of its section.
 
 The progress gate (`drivelog.evaluate.progress_gate`, issue 18): a memory taught with one (format
 version 2, the default) lets a frame count only where the live drive is aligned within
@@ -48,7 +49,7 @@ from drivelog.evaluate.progress_gate import (
 )
 from drivelog.evaluate.sections import SectionsLike, SectionSource, as_source
 from drivelog.evaluate.teach import build_memory, check_drive_channels
-from drivelog.evaluate.trigger import first_trigger  # the one trigger rule (SPEC §7)
+from drivelog.evaluate.trigger import first_trigger  # the one trigger rule (docs/spec.md §7)
 from drivelog.io.drive_log import DriveLogReader, read_model_frames
 from drivelog.io.memory import Memory, read_memory
 from drivelog.model.channels import (
@@ -377,7 +378,7 @@ class EvalResult:
 
 
 def check_sequences(memory: Memory, repeat: RepeatRun) -> None:
-    """Teach and repeat runs must have the same direction sequence (SPEC §2)."""
+    """Teach and repeat runs must have the same direction sequence (docs/spec.md §2)."""
     if memory.sequence != repeat.sequence:
         raise EvalError(
             f"teach run {memory.source} has sections ({' '.join(memory.sequence)}) but repeat run "
@@ -397,7 +398,7 @@ def memory_source(memory: Memory) -> str:
 
 
 def check_memory_channels(scorer: WindowScorer, memory: Memory) -> None:
-    """The model must take the memory's channel count (SPEC §4: 3 a camera)."""
+    """The model must take the memory's channel count (docs/spec.md §4: 3 a camera)."""
     c = memory.frame_shape[0]
     wanted = model_channels(scorer)
     if wanted is not None and wanted != c:
@@ -409,7 +410,8 @@ def check_memory_channels(scorer: WindowScorer, memory: Memory) -> None:
 
 
 def check_channels(scorer: WindowScorer, memory: Memory, repeat: RepeatRun) -> None:
-    """The model, the memory and the repeat run must agree on the channel count (SPEC §4)."""
+    """The model, the memory and the repeat run must agree on the channel count (docs/spec.md
+    §4)."""
     check_memory_channels(scorer, memory)
     c = memory.frame_shape[0]
     have = int(repeat.frames.shape[1])
@@ -595,13 +597,14 @@ def evaluate_one_shot(
     config: EvalConfig | None = None,
     progress: Progress = NULL_PROGRESS,
 ) -> EvalResult:
-    """The simulated one-shot test of SPEC §8 for one detector and one (teach, repeat) pair.
+    """The simulated one-shot test of docs/spec.md §8 for one detector and one (teach, repeat) pair.
 
     ``teach``: the teach drive log (its memory is built here at ``height`` x ``width``), a
     memory file (``.npz`` from `drivelog teach`), or a `Memory`. ``repeat``: the repeat drive log,
     decoded at the memory's size. ``label_config`` says where both runs' sections come from (a
     `SectionSource`: a dataset's sections, else a rule; or a label config); default: the
-    memory's own source, else SPEC §2's rule. Both runs must give the same direction sequence.
+    memory's own source, else docs/spec.md §2's rule. Both runs must give the same direction
+    sequence.
     """
     if isinstance(teach, str | Path):
         teach = Path(teach)

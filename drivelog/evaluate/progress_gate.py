@@ -41,8 +41,8 @@ class GateConfig:
 
     open_frames: int = 30
     """The gate opens when the aligned position is within this many taught frames of the end:
-    the metric's end and buffer (15 + 15 frames, SPEC §8), where a trigger starts to count as
-    on time. Measured on the small-car simulator (never-trained lab course, 6 pairs): 40 gave
+    the metric's end and buffer (15 + 15 frames, docs/spec.md §8), where a trigger starts to count
+    as on time. Measured on the small-car simulator (never-trained lab course, 6 pairs): 40 gave
     0.43 and 3 of 6 passing, 30 gave 0.56 and 5 of 6; held-out laps 0.945 either way."""
     start_slack: int = 10
     """The alignment may begin on any of the taught section's first frames up to this one (a

@@ -7,7 +7,7 @@ and run id (from the drive log's metadata) for the same file (the stored path, r
 dataset, resolves to it, or its sha256 matches). Any other drive is cut by a label rule
 (`drivelog.label.split_run`, with the drive log's fps and throttle): the dataset's rule for the
 drive's course (``info["course_label"][course]``, else ``info["label"]``), else the rule given
-(label options, or the rule a memory was taught with), else the paper's rule (SPEC §2).
+(label options, or the rule a memory was taught with), else the paper's rule (docs/spec.md §2).
 
 Every drive's sections say where they came from (`DriveSections.source`), in the words the
 commands print and the outputs record::
@@ -50,7 +50,7 @@ class RuleOrigin(StrEnum):
 
 def resolve_label_config(label_config: LabelConfigLike) -> LabelConfig:
     """A `LabelConfig` from a config, its ``to_dict()`` (a dataset's info.json), or None (the
-    SPEC §2 defaults)."""
+    docs/spec.md §2 defaults)."""
     if label_config is None:
         return LabelConfig()
     if isinstance(label_config, LabelConfig):

@@ -1,4 +1,5 @@
-"""Streaming section-end detection: the vehicle's loop, one camera frame at a time (SPEC §7).
+"""Streaming section-end detection: the vehicle's loop, one camera frame at a time (docs/spec.md
+§7).
 
 ``StreamingDetector(scorer_or_model)`` keeps the current section's reference embeddings (computed
 once, by `set_reference`) and a ring buffer of the last 10 live embeddings. Each `push(frame)` runs

@@ -1,4 +1,5 @@
-"""Teach (SPEC §7): one drive of a new path -> the memory queue the navigator repeats it with.
+"""Teach (docs/spec.md §7): one drive of a new path -> the memory queue the navigator repeats it
+with.
 
 The teach run's sections come from `drivelog.evaluate.sections.SectionSource`: the sections a
 labelled dataset holds for it (refined ends included), else the label rule (the dataset's rule for
@@ -82,7 +83,7 @@ def dataset_label_config(dataset_root: Path) -> LabelConfig:
 
 def dataset_frame_size(dataset_root: Path) -> tuple[int, int]:
     """(height, width) of the dataset's model-size frames (``frames/manifest.json``), else the
-    SPEC §4 default 47 x 84."""
+    docs/spec.md §4 default 47 x 84."""
     path = Path(dataset_root) / FRAMES_DIR / MANIFEST_NAME
     if not path.is_file():
         return DEFAULT_HEIGHT, DEFAULT_WIDTH

@@ -1,4 +1,5 @@
-"""The trigger rule of SPEC §7: a section is complete after 5 consecutive frames with p > 0.5.
+"""The trigger rule of docs/spec.md §7: a section is complete after 5 consecutive frames with p >
+0.5.
 
 One implementation for every place that switches tasks: the closed-loop replay of
 `drivelog.evaluate.one_shot` (`first_trigger`, over arrays of frames) and the frame-by-frame
@@ -16,7 +17,7 @@ from typing import TYPE_CHECKING, Final
 if TYPE_CHECKING:
     from collections.abc import Iterable
 
-TRIGGER_FRAMES: Final = 5  # SPEC §7: consecutive frames ...
+TRIGGER_FRAMES: Final = 5  # docs/spec.md §7: consecutive frames ...
 TRIGGER_THRESHOLD: Final = 0.5  # ... with p above this
 
 

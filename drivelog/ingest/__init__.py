@@ -4,7 +4,7 @@
 data's path: `detect` (which format), `sources` (one adapter per format behind `source.Source`;
 `ros_messages`, `ros_types` and `drivelog.io.protobuf_wire` read image messages without
 copying), `mapping`
-(which stream is which), `frames` (image checks, raw encoding), `sync` (SPEC §1's
+(which stream is which), `frames` (image checks, raw encoding), `sync` (docs/spec.md §1's
 synchronisation, pure), `runs` (frames -> one drive log per run), `convert` (all of it per source,
 many sources in a process pool), `naming` (course and run ids), `receipts` (what a re-run knows:
 each source's fingerprint and drive logs, published so that a kill at any point is recovered

@@ -1,4 +1,4 @@
-"""Synchronisation of cameras and controls into frames (SPEC §1), as pure code: no I/O.
+"""Synchronisation of cameras and controls into frames (docs/spec.md §1), as pure code: no I/O.
 
 The rules:
 

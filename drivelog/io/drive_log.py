@@ -677,7 +677,8 @@ def read_model_frames(
     start: int = 0,
     stop: int | None = None,
 ) -> np.ndarray:
-    """Frames ``[start, stop)`` of a drive log at model size: uint8 ``[N, C, H, W]`` (SPEC §4).
+    """Frames ``[start, stop)`` of a drive log at model size: uint8 ``[N, C, H, W]`` (docs/spec.md
+    §4).
 
     Decodes straight to model size in the DCT where the source is 2, 4 or 8 times larger. One
     process; `drivelog pairs build` parallelises this over runs.

@@ -1,4 +1,4 @@
-"""JPEG encode and decode, and frames at model size (SPEC §4).
+"""JPEG encode and decode, and frames at model size (docs/spec.md §4).
 
 Model-size frames are ``C x H x W`` uint8 RGB, cameras stacked along channels. When a source
 image is exactly 2, 4 or 8 times the model size, OpenCV decodes it straight to that size in the DCT

@@ -5,8 +5,8 @@ of its pairs once (`frames`), and the pairs' reference and test windows as row i
 the windows of one section overlap heavily, so the extractor runs once per distinct frame.
 
 Frames come from a memory-mapped raw uint8 cache (`open_frame_cache`) built once from the frame
-shards, never from Parquet per window (PERF-NOTES: memmap 330k frames/s, row-group reads 0.9k).
-`read_frames_manifest` / `read_pairs_manifest` read and version-check the manifests.
+shards, never from Parquet per window (docs/performance.md: memmap 330k frames/s, row-group reads
+0.9k). `read_frames_manifest` / `read_pairs_manifest` read and version-check the manifests.
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ if TYPE_CHECKING:
 
 @dataclass(frozen=True, slots=True)
 class PairBatch:
-    """Up to 8 pairs from one section of one course (SPEC §5)."""
+    """Up to 8 pairs from one section of one course (docs/spec.md §5)."""
 
     frames: np.ndarray  # uint8 [F, C, H, W]: the distinct frames of the batch
     ref_index: np.ndarray  # int64 [B, 10]: rows of `frames` forming each reference window

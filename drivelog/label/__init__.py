@@ -1,7 +1,7 @@
 """Label stage: steering -> per-frame directions -> sections -> a labelled dataset.
 
-- `split_run(steering_norm, config, *, fps=None, throttle=None)`: the per-run rule (SPEC §2 by
-  default, or the heading rule for pulsed and weak steering), the one function teach, eval and
+- `split_run(steering_norm, config, *, fps=None, throttle=None)`: the per-run rule (docs/spec.md §2
+  by default, or the heading rule for pulsed and weak steering), the one function teach, eval and
   the navigator call on a drive log, with `course_label_config(info, course_id)` of a dataset's
   ``meta/info.json`` (the course's own `LabelConfig`).
 - `label_drives(drive_logs, out_dir, config)`: drive logs to a dataset (course consistency,

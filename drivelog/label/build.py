@@ -1,10 +1,10 @@
 """`label_drives`: drive logs in, a labelled dataset out (the I/O edge of the label stage).
 
 For every run: read its steering, apply the per-run rule (`split_run_report`). For every course:
-check that its runs agree on the sequence of directions (SPEC §2), optionally repair the ones that
-do not (``align``) and refine the section ends against each other's images (``refine_ends``).
-Then write the dataset (`drivelog.contracts.dataset`) atomically: the whole folder appears only
-when complete, and an existing dataset at ``out_dir`` is replaced only then.
+check that its runs agree on the sequence of directions (docs/spec.md §2), optionally repair the
+ones that do not (``align``) and refine the section ends against each other's images
+(``refine_ends``). Then write the dataset (`drivelog.contracts.dataset`) atomically: the whole
+folder appears only when complete, and an existing dataset at ``out_dir`` is replaced only then.
 
 Every run has a row in ``meta/drives.parquet`` with its status and reason. Runs that could be
 labelled (``ok`` and ``inconsistent``) have their sections and frames in the tables, so plots can
@@ -16,8 +16,8 @@ global one with the course's ``--course-rule``; read it with
 typical throttle, refine summary), ``option_changes``, ``repairs``, ``end_shifts``,
 ``warnings`` and ``summary`` (counts).
 
-A course's expected sequence is the one more than half of its usable runs give (SPEC §2). When
-none does (a tie, or every run its own), no run of the course is ok: each is ``inconsistent``
+A course's expected sequence is the one more than half of its usable runs give (docs/spec.md §2).
+When none does (a tie, or every run its own), no run of the course is ok: each is ``inconsistent``
 with the reason, and the warning says what to try.
 """
 

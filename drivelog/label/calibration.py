@@ -1,9 +1,9 @@
 """Steering calibration for labelling: how far a car steers, and rescaling to its full lock.
 
 Many small cars never reach the full lock of their normalised range (a Donkey car may steer at most
-+-0.4), so SPEC §2's peak of 90 is never reached and no turn is found. ``--calibrate auto`` takes
-full lock = a high percentile of |steering| over a course's runs and rescales steering so that it
-reads 100 there.
++-0.4), so docs/spec.md §2's peak of 90 is never reached and no turn is found. ``--calibrate auto``
+takes full lock = a high percentile of |steering| over a course's runs and rescales steering so that
+it reads 100 there.
 """
 
 from __future__ import annotations

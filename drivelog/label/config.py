@@ -1,15 +1,16 @@
 """`LabelConfig`: every parameter of `drivelog label`, with the paper's rule as the default.
 
-The defaults are SPEC §2 exactly: thresholds 25 / 90 (normalised steering, -100..+100), section end
-= the last 15 frames, training buffer = the 10 frames before it, the drive log's own steering
-calibration, and every option off. The config is written into the dataset's ``meta/info.json``
-(key ``label``); teach, eval and the navigator read it back with `LabelConfig.from_dict` and call
-`drivelog.label.split_run` with it, so a section means the same thing everywhere.
+The defaults are docs/spec.md §2 exactly: thresholds 25 / 90 (normalised steering, -100..+100),
+section end = the last 15 frames, training buffer = the 10 frames before it, the drive log's own
+steering calibration, and every option off. The config is written into the dataset's
+``meta/info.json`` (key ``label``); teach, eval and the navigator read it back with
+`LabelConfig.from_dict` and call `drivelog.label.split_run` with it, so a section means the same
+thing everywhere.
 
 The rule (``rule``, per course: ``drivelog label --rule`` / ``--course-rule COURSE=RULE``):
 
 ``paper`` (default)
-    SPEC §2 exactly: a turn is a run of frames beyond ``turn_threshold`` that peaks at
+    docs/spec.md §2 exactly: a turn is a run of frames beyond ``turn_threshold`` that peaks at
     ``peak_threshold``. Right for steering that behaves as the paper's (an RC transmitter's
     proportional stick).
 ``heading``
@@ -22,9 +23,10 @@ The rule (``rule``, per course: ``drivelog label --rule`` / ``--course-rule COUR
     ``heading_window_s`` (1.0 s)
         The heading rate is the (speed-weighted) steering averaged over a centred window of
         this many seconds: the heading change per second, as a percentage of full lock.
-    ``turn_threshold`` (25, as SPEC §2)
-        A candidate turn's core: heading rate beyond +-this (the taps' density crosses SPEC's
-        threshold); cores of one direction less than ``heading_gap_s`` (0.5 s) apart join.
+    ``turn_threshold`` (25, as docs/spec.md §2)
+        A candidate turn's core: heading rate beyond +-this (the taps' density crosses
+        docs/spec.md's threshold); cores of one direction less than ``heading_gap_s`` (0.5 s) apart
+        join.
     ``heading_edge`` (10, normalised steering)
         A candidate's heading change is summed over the stretch around its core with heading
         rate beyond +-this (its gentle entry and exit).
@@ -49,7 +51,7 @@ The rule (``rule``, per course: ``drivelog label --rule`` / ``--course-rule COUR
     a turn within ``heading_gap_s`` of a run's start reaches it, and one within
     ``heading_gap_s`` or ``end_frames`` of its end (a trailing straight shorter than a section
     end is no section of its own). Section end and buffer stay
-    SPEC's (the last ``end_frames``; the ``buffer_frames`` before). Measured against the
+    docs/spec.md's (the last ``end_frames``; the ``buffer_frames`` before). Measured against the
     simulator's ground truth (small car, 20 fps, keyboard taps: 27 runs of 9 courses, 32 laps
     of 1x-2x speed sessions): every run and lap gives the true turns and every course's runs
     and laps agree; turns start -1..+3 and end -1..+4 frames from the truth (all laps: within
@@ -102,12 +104,12 @@ if TYPE_CHECKING:
 
 
 class Rule(StrEnum):
-    PAPER = "paper"  # SPEC §2: frames beyond turn_threshold that peak at peak_threshold
+    PAPER = "paper"  # docs/spec.md §2: frames beyond turn_threshold that peak at peak_threshold
     HEADING = "heading"  # the heading the steering integrates to (pulsed and weak steering)
 
 
 class Calibration(StrEnum):
-    LOG = "log"  # the drive log's steering calibration (SPEC §2)
+    LOG = "log"  # the drive log's steering calibration (docs/spec.md §2)
     AUTO = "auto"  # full lock = a high percentile of |steering| over the course's runs
 
 
@@ -129,7 +131,9 @@ class LabelConfig:
     align_max_frames: int = 30  # longest section --align may drop or merge away, frames
     refine_ends: bool = False  # move section ends to match the course's other runs (images)
     refine_window_frames: int = 10  # most a section end may move, frames
-    refine_height: int = 47  # image size the ends are compared at (SPEC §4 model size or less)
+    refine_height: int = (
+        47  # image size the ends are compared at (docs/spec.md §4 model size or less)
+    )
     refine_width: int = 84
     heading_window_s: float = 1.0  # heading rate = steering averaged over this, seconds
     heading_edge: float = 10.0  # a candidate turn: |heading rate| beyond this (normalised)
@@ -195,7 +199,7 @@ class LabelConfig:
         if not (1 <= self.refine_height <= 47 and 1 <= self.refine_width <= 84):
             problems.append(
                 f"refine size {self.refine_height}x{self.refine_width} must be at most 47x84 "
-                "(the model size of SPEC §4)"
+                "(the model size of docs/spec.md §4)"
             )
         if problems:
             raise LabelError("label parameters: " + "; ".join(problems))

@@ -1,4 +1,5 @@
-"""Course consistency (SPEC §2): every run of a course must give the same sequence of directions.
+"""Course consistency (docs/spec.md §2): every run of a course must give the same sequence of
+directions.
 
 `majority_sequence` finds the most common sequence of a course's runs (the expected one only when
 it is `Majority.strict`: more than half the runs give it); `align_sections` repairs a run

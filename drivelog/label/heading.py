@@ -1,7 +1,7 @@
 """The heading rule: turns from the heading the steering integrates to, not from single frames.
 
 Keyboard and joystick-button drivers steer in taps of a few frames at full lock, and some cars
-never get past a third of full lock. SPEC §2's frame-by-frame thresholds then see every
+never get past a third of full lock. docs/spec.md §2's frame-by-frame thresholds then see every
 correction tap as a turn and every tapped sweep as many. What a human sees is the car's heading,
 which integrates the steering over time; this rule works from that:
 
@@ -16,8 +16,8 @@ which integrates the steering over time; this rule works from that:
    ``sum(w / 100) / fps``, in full-lock seconds (the heading change of one second at full
    lock at the course's typical speed).
 3. Candidates: cores, maximal runs of frames with heading rate beyond ``turn_threshold`` (the
-   taps' density crosses SPEC §2's threshold there; right, or below its negative, left); cores
-   of one direction less than ``heading_gap_s`` apart join (a sweep whose taps thin out for a
+   taps' density crosses docs/spec.md §2's threshold there; right, or below its negative, left);
+   cores of one direction less than ``heading_gap_s`` apart join (a sweep whose taps thin out for a
    moment). A candidate's stretch reaches on from its core while the rate stays beyond
    ``heading_edge``: its gentle entry and exit.
 4. A candidate is a turn when its heading rate reaches ``heading_peak`` and its heading change
@@ -27,14 +27,14 @@ which integrates the steering over time; this rule works from that:
    however many correction taps it holds.
 5. Boundaries: where the heading change starts and ends: the turn runs from the first to the
    last frame of its core whose own steering is beyond ``turn_threshold``, so analog steering
-   keeps SPEC §2's boundaries and tapped steering starts and ends at a tap; a lone tap at an
+   keeps docs/spec.md §2's boundaries and tapped steering starts and ends at a tap; a lone tap at an
    edge (apart by ``heading_gap_s`` or more, with less than half of ``turn_heading_s``) is a
    correction and left out; a turn less than ``heading_gap_s`` from the run's first frame
    reaches it, and one less than ``heading_gap_s`` or one section end (``end_frames``) from its
    last frame: a trailing straight that short has no body before its end, and whether the
    recorder caught 3 or 12 frames of it must not change the run's sequence (a pass that stops
    a few frames after its last turn gives "S R" like the rest, not "S R S"). A leading straight
-   keeps SPEC §2's first task (straight) down to ``heading_gap_s``. The section keeps a body
+   keeps docs/spec.md §2's first task (straight) down to ``heading_gap_s``. The section keeps a body
    before its end and buffer.
 
 Pure functions over arrays, symmetric under negating the steering.
@@ -65,7 +65,7 @@ class HeadingParams:
     gap_s: float = 0.5
     turn_threshold: float = 25.0
     use_throttle: bool = True
-    end_frames: int = 15  # SPEC §2's section end: a shorter trailing straight is no section
+    end_frames: int = 15  # docs/spec.md §2's section end: a shorter trailing straight is no section
 
 
 @dataclass(frozen=True, slots=True)
@@ -244,7 +244,7 @@ def _turn_frames(
     """Where a turn's heading change starts and ends: its turning frames inside its core.
 
     The turn runs from the first to the last frame of the core whose own steering is beyond
-    ``turn_threshold``, so analog steering keeps SPEC §2's boundaries and tapped steering
+    ``turn_threshold``, so analog steering keeps docs/spec.md §2's boundaries and tapped steering
     starts and ends at a tap. Turning frames closer than ``gap`` frames form islands; a lone tap
     at an edge (an island ``gap`` or more from the rest, with less than half of
     ``turn_heading_s``) is a correction, not the turn. A turn less than ``gap`` frames from the
@@ -275,7 +275,7 @@ def _turn_frames(
         else:
             break
     begin, end = islands[0][0], islands[-1][1]
-    reach = max(gap, params.end_frames)  # at the end only: SPEC's first task is a straight
+    reach = max(gap, params.end_frames)  # at the end only: docs/spec.md's first task is a straight
     return (0 if begin < gap else begin), (n if n - end < reach else end)
 
 

@@ -1,4 +1,5 @@
-"""The named options on top of SPEC §2's rule: smoothing, merging gaps, a minimum section length.
+"""The named options on top of docs/spec.md §2's rule: smoothing, merging gaps, a minimum section
+length.
 
 Pure functions over arrays: per-frame steering in, per-frame direction codes (int8: 0 straight,
 -1 left, +1 right, see `drivelog.label.threshold_rule`) in and out. All of them are symmetric under

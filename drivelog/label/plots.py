@@ -230,7 +230,7 @@ def plot_run(
     config: LabelConfig | None = None,
     dataset: Path | None = None,
 ) -> Path:
-    """`plot_sections` of one drive log: split with ``config`` (default: SPEC §2), or, with
+    """`plot_sections` of one drive log: split with ``config`` (default: docs/spec.md §2), or, with
     ``dataset``, the labels that dataset holds for the run (after ``--align``/``--refine-ends``).
     """
     from drivelog.io.drive_log import DriveLogReader

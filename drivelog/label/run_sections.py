@@ -1,5 +1,5 @@
-"""The full per-run rule: calibration, smoothing, the rule (SPEC §2's thresholds or the heading
-rule), merging, minimum length.
+"""The full per-run rule: calibration, smoothing, the rule (docs/spec.md §2's thresholds or the
+heading rule), merging, minimum length.
 
 `split_run` is the one function every stage calls to turn one drive log's steering into
 sections (teach, eval and the navigator read the `LabelConfig` back from a dataset's

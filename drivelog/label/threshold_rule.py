@@ -1,4 +1,4 @@
-"""The steering-threshold section splitter (SPEC §2), a pure function over arrays.
+"""The steering-threshold section splitter (docs/spec.md §2), a pure function over arrays.
 
 Every frame is straight by default. A turn is a maximal run of consecutive frames with steering
 beyond ``turn_threshold`` (> +25 right, < -25 left) whose peak reaches ``peak_threshold`` (>= 90,
@@ -25,7 +25,7 @@ def label_frames(
     turn_threshold: float = 25.0,
     peak_threshold: float = 90.0,
 ) -> np.ndarray:
-    """Per-frame direction codes (int8: 0 straight, -1 left, +1 right) by SPEC §2's rule."""
+    """Per-frame direction codes (int8: 0 straight, -1 left, +1 right) by docs/spec.md §2's rule."""
     steering = np.asarray(steering_norm, dtype=np.float64)
     if steering.ndim != 1:
         raise LabelError(f"steering must be one value per frame, got shape {steering.shape}")
@@ -58,7 +58,7 @@ def split_sections(
     turn_threshold: float = 25.0,
     peak_threshold: float = 90.0,
 ) -> list[Section]:
-    """SPEC §2 by default: label every frame, then cut at label changes."""
+    """docs/spec.md §2 by default: label every frame, then cut at label changes."""
     labels = label_frames(
         steering_norm, turn_threshold=turn_threshold, peak_threshold=peak_threshold
     )

@@ -1,8 +1,8 @@
 """Channel counts of models and drives: one message when they do not match.
 
-A model-size frame stacks 3 colour channels per camera (SPEC §4): 6 for a stereo drive log, 3 for a
-mono one. A model trained on one kind cannot read the other; the size (height x width) can be
-right while the channel count is wrong, and the error must say which it is::
+A model-size frame stacks 3 colour channels per camera (docs/spec.md §4): 6 for a stereo drive log,
+3 for a mono one. A model trained on one kind cannot read the other; the size (height x width) can
+be right while the channel count is wrong, and the error must say which it is::
 
     the model mcn (best.pt) takes 6 channels (stereo), the drive log b.mcap has 3 (mono,
     camera center): use a model trained on mono drives, or ingest the recording with both

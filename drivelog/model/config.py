@@ -30,8 +30,9 @@ DeviceName = Literal["auto", "cpu", "cuda"]
 EXTRACTORS: Final = get_args(Extractor)
 DIFFERENTIATORS: Final = get_args(Differentiator)
 
-# Distances of the memory layer (SPEC §6). Vector distances give E features per compared pair of
-# embeddings, scalar ones give 1. A "cross" form compares every test step with every reference step.
+# Distances of the memory layer (docs/spec.md §6). Vector distances give E features per compared
+# pair of embeddings, scalar ones give 1. A "cross" form compares every test step with every
+# reference step.
 VECTOR_DISTANCES: Final = ("diff", "absdiff", "sqdiff")
 SCALAR_DISTANCES: Final = ("l1", "l2", "cossim")
 DISTANCES: Final = VECTOR_DISTANCES + SCALAR_DISTANCES
@@ -85,7 +86,7 @@ def conv3d_time_steps(window: int, layers: int) -> int:
 
 @dataclass(frozen=True, slots=True)
 class MCNConfig:
-    """The Manager Classifier Network and every variant of the paper's studies (SPEC §6)."""
+    """The Manager Classifier Network and every variant of the paper's studies (docs/spec.md §6)."""
 
     extractor: Extractor = "conv2d"
     """"conv2d" (Siamese Conv-k, per frame), "conv3d" (C3D-style over the window, per window),
@@ -105,7 +106,7 @@ class MCNConfig:
     width: int = 84
     """Input width in pixels (84, or 168)."""
     window: int = 10
-    """Frames per reference / test window (SPEC §4)."""
+    """Frames per reference / test window (docs/spec.md §4)."""
     memory: str = "l1cross+l2cross"
     """Memory-layer distances joined by '+': diff, absdiff, sqdiff, l1, l2, cossim, each paired
     step by step or with a 'cross' suffix (every test step against every reference step);
@@ -283,7 +284,7 @@ PRESETS: Final[dict[str, dict[str, Any]]] = {
         "label": "naive-classifier",
     },
 }
-"""`--model` names: the paper's variants (SPEC §6). Any field can still be overridden."""
+"""`--model` names: the paper's variants (docs/spec.md §6). Any field can still be overridden."""
 
 
 def model_preset(name: str, **overrides: Any) -> MCNConfig:

@@ -1,4 +1,5 @@
-"""Differentiators: the memory layer's ``[B, T, D]`` sequence -> one logit per pair (SPEC §6).
+"""Differentiators: the memory layer's ``[B, T, D]`` sequence -> one logit per pair (docs/spec.md
+§6).
 
 - `RecurrentDifferentiator`: LSTM (the paper's best, 10 hidden units) or a plain RNN over the T
   steps; the last step's hidden state -> dense -> logit.

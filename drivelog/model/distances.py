@@ -1,4 +1,5 @@
-"""The memory layer: distances between a reference and a test window of embeddings (SPEC §6).
+"""The memory layer: distances between a reference and a test window of embeddings (docs/spec.md
+§6).
 
 Pure tensor functions. A *paired* distance compares test step t with reference step t; its
 *cross* form compares test step t with every reference step s (a T x T matrix, "similar to a

@@ -1,4 +1,4 @@
-"""Feature extractors of the MCN (SPEC §6): one set of weights for both Siamese branches.
+"""Feature extractors of the MCN (docs/spec.md §6): one set of weights for both Siamese branches.
 
 - `ConvExtractor` (2-D, per frame): ``layers`` blocks of [Conv kxk, ReLU, MaxPool 2x2 (ceil mode),
   BatchNorm] with "same" padding, then a dense layer to the embedding:

@@ -1,4 +1,4 @@
-"""The Manager Classifier Network (SPEC §6) and every variant of the paper's studies.
+"""The Manager Classifier Network (docs/spec.md §6) and every variant of the paper's studies.
 
 ``MCN(config)`` builds the model that `MCNConfig` describes::
 

@@ -1,4 +1,4 @@
-"""The naive classifier baseline (SPEC §6): one class per section end, cosine at test time.
+"""The naive classifier baseline (docs/spec.md §6): one class per section end, cosine at test time.
 
 Training sees the same `PairBatch`es as the MCN. Every frame of a reference window, and of the test
 window of a positive pair, lies in the section end of the batch's (course, section): that is its

@@ -1,4 +1,4 @@
-"""Navigate stage: the task networks and the frame-by-frame navigator (SPEC §7, §9).
+"""Navigate stage: the task networks and the frame-by-frame navigator (docs/spec.md §7, §9).
 
 - `drivelog train steer` / `train_steer`: one steering regressor per task (left, right, straight),
   or one network conditioned on the task, trained on a dataset's frames (`steer_training`).

@@ -5,7 +5,7 @@ Frozen dataclasses with documented defaults, ``to_dict()`` / ``from_dict()``; th
 configs are stored in every steering checkpoint, so the navigator rebuilds exactly the network that
 was trained. This module imports no torch: the CLI builds configs before torch is loaded.
 
-The tasks (SPEC §9) are the section directions, in the fixed order `TASKS`: the order of the
+The tasks (docs/spec.md §9) are the section directions, in the fixed order `TASKS`: the order of the
 per-task networks and of the conditioned network's one-hot input.
 """
 
@@ -48,7 +48,7 @@ def task_index(direction: str) -> int:
 
 @dataclass(frozen=True, slots=True)
 class SteerModelConfig:
-    """The steering regressors of SPEC §9: model-size frames -> normalised steering."""
+    """The steering regressors of docs/spec.md §9: model-size frames -> normalised steering."""
 
     arch: Arch = "per-task"
     """"per-task": one network per task (left, right, straight), the paper's hierarchy (Solomon
@@ -71,9 +71,9 @@ class SteerModelConfig:
     channels: int = 6
     """Input channels: 6 (stereo, two RGB eyes stacked) or 3 (mono)."""
     height: int = 47
-    """Input height in pixels (SPEC §4)."""
+    """Input height in pixels (docs/spec.md §4)."""
     width: int = 84
-    """Input width in pixels (SPEC §4)."""
+    """Input width in pixels (docs/spec.md §4)."""
 
     def __post_init__(self) -> None:
         check_choice("arch", self.arch, ARCHS, error=TrainError)
@@ -136,10 +136,10 @@ class SteerTrainConfig:
     val_frames: int | None = None
     """Validate on at most this many held-out frames, evenly spaced (None = all of them)."""
     mirror: bool = True
-    """Mirror augmentation (SPEC §3): mirrored frames with negated steering train the opposite
-    task (a left section mirrored trains the right network). The frame shards' mirrored courses
-    are used where `drivelog pairs build` made them; otherwise frames are mirrored on the fly
-    (flip, swap the eyes) with the same transform."""
+    """Mirror augmentation (docs/spec.md §3): mirrored frames with negated steering train the
+    opposite task (a left section mirrored trains the right network). The frame shards' mirrored
+    courses are used where `drivelog pairs build` made them; otherwise frames are mirrored on the
+    fly (flip, swap the eyes) with the same transform."""
     crop: bool = True
     """Also train on the frame shards' cropped courses (when `drivelog pairs build` made them)."""
     balance_tasks: bool = True
@@ -203,7 +203,7 @@ class SteerTrainConfig:
 
 @dataclass(frozen=True, slots=True)
 class NavigatorConfig:
-    """How the `Navigator` switches tasks (SPEC §7) and what it commands when done."""
+    """How the `Navigator` switches tasks (docs/spec.md §7) and what it commands when done."""
 
     trigger_frames: int = TRIGGER_FRAMES
     """A trigger = this many consecutive frames with p > ``threshold`` (the metric's rule)."""

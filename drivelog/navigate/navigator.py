@@ -1,4 +1,4 @@
-"""The navigator: one camera frame in, one steering command out (SPEC §7, §9).
+"""The navigator: one camera frame in, one steering command out (docs/spec.md §7, §9).
 
 ``Navigator(memory, detector, steer)`` holds the memory queue of `drivelog teach` and drives it the
 way the vehicle would, knowing only the frames fed so far::
@@ -10,7 +10,7 @@ way the vehicle would, knowing only the frames fed so far::
         if record.stop:
             vehicle.stop()
 
-It starts at queue entry 0 (the first section, "straight" by SPEC §2) and, on every frame:
+It starts at queue entry 0 (the first section, "straight" by docs/spec.md §2) and, on every frame:
 
 1. decodes the frame to model size when given encoded images (`drivelog.io.images`);
 2. steers it with the ACTIVE task's network (`SteerNet.steer_one`): the command of the frame;
@@ -379,7 +379,7 @@ def model_pixels(
             raise NavigateError(
                 f"frame {index} is {frame.dtype} {tuple(frame.shape)}, the navigator takes "
                 f"uint8 {frame_shape} ({shape_text(frame_shape)}, CxHxW: the model "
-                f"size of SPEC §4), or the encoded image of each camera"
+                f"size of docs/spec.md §4), or the encoded image of each camera"
             )
         np.copyto(out, frame)
         return out

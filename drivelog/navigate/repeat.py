@@ -23,8 +23,9 @@ is in the summary (``sections_source``) and the metadata record:
 - task switches, as in `drivelog eval`'s closed loop (`drivelog.evaluate.one_shot.task_switches`):
   the switch out of section j is on time when it fires inside the section's buffer or end,
   frames ``[buffer_start_j, stop_j)`` with E_j its last ``end_frames`` (15) and B_j the
-  ``buffer_frames`` (15) before (SPEC §8); else early, late, missed or not reached; its offset is
-  the frame the next task starts at minus the frame the next section starts at (< 0: early);
+  ``buffer_frames`` (15) before (docs/spec.md §8); else early, late, missed or not reached; its
+  offset is the frame the next task starts at minus the frame the next section starts at (< 0:
+  early);
 - steering MAE against the human's steering per section, on the -100..100 scale, over all of the
   section's frames (whatever task was active; after the queue ran out the command is 0) and over
   the frames where the active task was the section's own (the task network's error alone);
@@ -123,9 +124,9 @@ class RepeatConfig:
     navigator: NavigatorConfig = field(default_factory=NavigatorConfig)
     """The trigger rule (5 frames above 0.5) and the networks' layout."""
     end_frames: int = 15
-    """E_j: a section's last frames (SPEC §8); a switch in B_j or E_j is on time."""
+    """E_j: a section's last frames (docs/spec.md §8); a switch in B_j or E_j is on time."""
     buffer_frames: int = 15
-    """B_j: the frames before E_j (SPEC §8: the end's length)."""
+    """B_j: the frames before E_j (docs/spec.md §8: the end's length)."""
     max_mae: float = 20.0
     """A section passes only with a steering MAE of at most this (-100..100 scale)."""
     threads: int | None = 1

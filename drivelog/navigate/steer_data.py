@@ -2,11 +2,11 @@
 
 Pixels come from the frame shards of `drivelog pairs build` through the memory-mapped frame cache
 (`drivelog.io.shards.open_frame_cache`); the steering (``steering_norm``) and the task (``label``:
-the direction of the frame's section, SPEC §2) from the dataset's frame table. Augmented courses
-(SPEC §3) reuse their source course's rows: a mirrored course negates the steering and swaps left
-and right, so the mirrored frames of a left section train the right network; a cropped course keeps
-both. Where the shards hold no mirrored copy of a run, `SteerSamples.mirror` marks frames to mirror
-on the fly (`mirror_frames`, the transform `drivelog pairs build` applies).
+the direction of the frame's section, docs/spec.md §2) from the dataset's frame table. Augmented
+courses (docs/spec.md §3) reuse their source course's rows: a mirrored course negates the steering
+and swaps left and right, so the mirrored frames of a left section train the right network; a
+cropped course keeps both. Where the shards hold no mirrored copy of a run, `SteerSamples.mirror`
+marks frames to mirror on the fly (`mirror_frames`, the transform `drivelog pairs build` applies).
 
 `build_samples` is the pure core (arrays in, arrays out); `load_samples` reads a dataset.
 """
@@ -94,7 +94,8 @@ class SteerSamples:
 
 
 def mirror_frames(frames: np.ndarray) -> np.ndarray:
-    """uint8 ``[N, C, H, W]``: flip horizontally and, for stereo, swap the eyes (SPEC §3)."""
+    """uint8 ``[N, C, H, W]``: flip horizontally and, for stereo, swap the eyes (docs/spec.md
+    §3)."""
     if frames.shape[1] == 6:
         frames = frames[:, _STEREO_MIRROR_ORDER]
     return np.ascontiguousarray(frames[:, :, :, ::-1])

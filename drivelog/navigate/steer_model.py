@@ -1,4 +1,5 @@
-"""The task networks of SPEC §9: model-size frames -> normalised steering, one task at a time.
+"""The task networks of docs/spec.md §9: model-size frames -> normalised steering, one task at a
+time.
 
 ``SteerNet(config)`` holds, for ``arch="per-task"``, one regressor per task (`TASKS` order:
 straight, left, right), each a backbone and a head; for ``arch="conditioned"``, one backbone and

@@ -1,4 +1,4 @@
-"""Train the task networks (SPEC §9) on a dataset's frames: `drivelog train steer`.
+"""Train the task networks (docs/spec.md §9) on a dataset's frames: `drivelog train steer`.
 
 ``train_steer(DATASET, RUN_DIR, SteerTrainConfig(...))`` reads every model-size frame of the frame
 shards with its steering and task (`drivelog.navigate.steer_data`; mirrored frames train the

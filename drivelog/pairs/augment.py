@@ -1,4 +1,4 @@
-"""The augmenters of SPEC §3 as pure functions on frame arrays and section tables.
+"""The augmenters of docs/spec.md §3 as pure functions on frame arrays and section tables.
 
 Frames are uint8 ``[N, C, H, W]`` at model size, channels camera-major RGB (``contracts.shards``).
 Each augmented course is a course of its own; `course_variants` lists which exist for a config and

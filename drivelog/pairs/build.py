@@ -110,7 +110,7 @@ class PairsResult:
         return tuple(s for s in self.sections if s.reference_windows == 0)
 
     def warnings(self) -> list[str]:
-        """Lines for the user: what the build could not pair as SPEC §5 asks."""
+        """Lines for the user: what the build could not pair as docs/spec.md §5 asks."""
         lines = []
         if self.sections_without_negatives:
             lines.append(

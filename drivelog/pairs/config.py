@@ -24,7 +24,7 @@ from drivelog.errors import PairsError
 
 
 class Augmenter(StrEnum):
-    """What ``--augment`` can switch on (SPEC §3)."""
+    """What ``--augment`` can switch on (docs/spec.md §3)."""
 
     MIRROR = "mirror"  # a mirrored copy of each course: flip, swap eyes, negate steering
     CROP = "crop"  # a cropped copy of each course: one crop box per course, resized back
@@ -34,7 +34,7 @@ class Augmenter(StrEnum):
 
 
 class SplitMode(StrEnum):
-    """How pairs are held out for validation (SPEC §5)."""
+    """How pairs are held out for validation (docs/spec.md §5)."""
 
     RANDOM = "random"  # val_fraction of the pairs at random: the paper's split
     RUN = "run"  # whole runs of each course held out; pairs built within train / val runs
@@ -58,7 +58,9 @@ class PairsConfig:
     split: str = SplitMode.RANDOM.value  # --split: SplitMode value
     val_fraction: float = 0.15  # --val-fraction: of pairs (random), runs (run), courses (course)
     seed: int = 0  # --seed: negative sampling, split, batch order, crop boxes
-    negatives_per_positive: int = 2  # --negatives-per-positive (SPEC §5: twice the positives)
+    negatives_per_positive: int = (
+        2  # --negatives-per-positive (docs/spec.md §5: twice the positives)
+    )
     near_negative_frames: int = 15  # --near-negative-frames: "close before the buffer"
     near_negative_weight: float = 2.0  # --near-negative-weight: sampling weight with near-neg
     negatives_reach_back: bool = False  # --negatives-reach-back: window may start before section
@@ -69,7 +71,7 @@ class PairsConfig:
     jitter_brightness: float = 0.15  # --jitter-brightness: max offset, fraction of 255
     jitter_contrast: float = 0.15  # --jitter-contrast: max relative change of contrast
     rotation_max_deg: float = 5.0  # --rotation-max-deg: max rotation of a course's frames
-    frame_zstd_level: int = 1  # --frame-zstd-level: low on purpose (PERF-NOTES); 0 = none,
+    frame_zstd_level: int = 1  # --frame-zstd-level: low on purpose (docs/performance.md); 0 = none,
     # -1..-7 = zstd's fast levels
     frame_shard_bytes: int = FRAME_SHARD_TARGET_BYTES  # --frame-shard-bytes: target file size
 

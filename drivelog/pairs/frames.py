@@ -1,4 +1,4 @@
-"""Frames at model size (SPEC §4) and the frame shards that hold them.
+"""Frames at model size (docs/spec.md §4) and the frame shards that hold them.
 
 The work is planned up front, so shard names and contents never depend on which engine or worker
 runs them. A *unit* is one frame range of one drive log (at most one shard's worth of frames): it is
@@ -274,7 +274,7 @@ def _decode_flag(source: tuple[int, int] | None, height: int, width: int) -> int
 
 
 def read_unit_frames(unit: FrameUnit) -> np.ndarray:
-    """The unit's frames at model size, ``[N, C, H, W]`` uint8 RGB, camera-major (SPEC §4).
+    """The unit's frames at model size, ``[N, C, H, W]`` uint8 RGB, camera-major (docs/spec.md §4).
 
     One pass over the image topics, frames picked by their MCAP sequence number (= frame index);
     the control topic is read only when the unit is a part of its run (to seek by time). Where the

@@ -1,4 +1,4 @@
-"""The pair builder of SPEC §5, vectorised in numpy: sections in, an index of pairs out.
+"""The pair builder of docs/spec.md §5, vectorised in numpy: sections in, an index of pairs out.
 
 For each course, each section j, over the course's runs (a *group*: all ok runs, or with
 ``--split run`` the train runs and the val runs separately):
@@ -147,8 +147,8 @@ def group_pairs(
     positive_lead: int = 0,
     window: int = WINDOW_FRAMES,
 ) -> GroupPairs:
-    """SPEC §5 for every group at once: all positives, then ``negatives_per_positive`` x as many
-    negatives, each reference window getting the same number of them.
+    """docs/spec.md §5 for every group at once: all positives, then ``negatives_per_positive`` x as
+    many negatives, each reference window getting the same number of them.
 
     Rows are (group, run) with ``group`` ascending, dense from 0. Test windows of negatives are
     drawn with replacement from the group's candidates, near-negatives with ``near_weight``: one
@@ -164,7 +164,7 @@ def group_pairs(
         test_row, test_start = positive_test_windows(
             start, end_start, stop, lead=positive_lead, window=window
         )
-    else:  # the SPEC's pairing: the test windows are the reference windows
+    else:  # docs/spec.md's pairing: the test windows are the reference windows
         test_row, test_start = ref_row, ref_start
     tests_per_group = np.bincount(group[test_row], minlength=n_groups)
     first_test = np.cumsum(tests_per_group) - tests_per_group
@@ -568,7 +568,7 @@ def expected_counts(
     positive_lead: int = 0,
     window: int = WINDOW_FRAMES,
 ) -> tuple[int, int]:
-    """SPEC §5's formula for one section over one group of runs: (positives, negatives).
+    """docs/spec.md §5's formula for one section over one group of runs: (positives, negatives).
 
     positives = (sum of reference windows over the runs) x (sum of positive test windows), e.g.
     (6 * 3)^2 = 324 (with ``positive_lead`` L: 6 * 3 * (6 + L) * 3);

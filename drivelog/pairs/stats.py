@@ -1,8 +1,9 @@
-"""`pairs_stats`: pair counts per course, section and kind, checked against SPEC §5's formula.
+"""`pairs_stats`: pair counts per course, section and kind, checked against docs/spec.md §5's
+formula.
 
 The expected counts are computed from ``pairs/sections.parquet`` and the recorded split alone
 (`index.expected_counts`: positives = (reference windows over the runs)^2, negatives = 2 x), not
-from the builder's output, so a mismatch means the pair shards do not say what SPEC §5 asks.
+from the builder's output, so a mismatch means the pair shards do not say what docs/spec.md §5 asks.
 """
 
 from __future__ import annotations
@@ -102,7 +103,8 @@ class PairsStats:
         return list(rows.values())
 
     def formula(self) -> str:
-        """SPEC §5's check in its own words: courses x sections x (positives + negatives)."""
+        """docs/spec.md §5's check in its own words: courses x sections x (positives +
+        negatives)."""
         courses = len({s.course_id for s in self.sections})
         if not courses:
             return "no sections"
@@ -118,7 +120,7 @@ class PairsStats:
 
 
 def pairs_stats(dataset_root: Path) -> PairsStats:
-    """Count the pairs of a built dataset and check them against SPEC §5's formula."""
+    """Count the pairs of a built dataset and check them against docs/spec.md §5's formula."""
     import pyarrow.parquet as pq
 
     root = Path(dataset_root)

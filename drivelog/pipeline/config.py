@@ -376,7 +376,7 @@ def demo_data(size: DemoSize, *, out: str) -> dict[str, Any]:
         # reach-back: the short turn sections get negatives too (the windows just after a task
         # switch), which cut the false alarms at section starts on the lab courses; the
         # positive lead teaches the detector to fire as the vehicle enters the end (the metric
-        # scores all 15 end frames; SPEC §5's positives cover only the windows inside it)
+        # scores all 15 end frames; docs/spec.md §5's positives cover only the windows inside it)
         "pairs": {
             "augment": ["mirror", "near-neg"],
             "negatives_reach_back": True,

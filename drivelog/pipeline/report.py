@@ -305,9 +305,9 @@ def _prediction_plots(ctx: StageContext) -> str:
             "green and the buffer before it orange. A section passes when p stays under 0.5 in "
             "its body (no more than 5 frames in a row at or over it) and rises over 0.5 for 5 "
             "frames in a row in its buffer or end (the trigger); a red band is a section that "
-            "failed (SPEC §8). The links open the same result in <code>drivelog review</code> "
-            "(started as above, on its default address), where a click on the trace shows the "
-            "repeat run's frame there.</p>"
+            "failed (docs/spec.md §8). The links open the same result in <code>drivelog "
+            "review</code> (started as above, on its default address), where a click on the trace "
+            "shows the repeat run's frame there.</p>"
         )
     ]
     for name, data in _eval_sets(ctx):
@@ -420,7 +420,7 @@ def render_html(ctx: StageContext, figures: dict[str, Path]) -> str:
         (
             f'<p class="note">drivelog {html.escape(__version__)}; output folder '
             f"<code>{html.escape(str(ctx.out))}</code>. Scores are the paper's one-shot metric "
-            "(SPEC §8): a score of 0.5 or more means every section passed.</p>"
+            "(docs/spec.md §8): a score of 0.5 or more means every section passed.</p>"
         ),
         "<h2>The experiment</h2>",
         _experiment_html(ctx),
@@ -431,8 +431,8 @@ def render_html(ctx: StageContext, figures: dict[str, Path]) -> str:
         "<h2>Sections</h2>",
         (
             f"<p>{label.get('sections', 0)} sections over {len(label.get('runs', []))} "
-            "training runs (SPEC §2: turns are runs beyond ±25 that peak beyond ±90; the end is "
-            "a section's last 15 frames, the training buffer the 10 before).</p>"
+            "training runs (docs/spec.md §2: turns are runs beyond ±25 that peak beyond ±90; the "
+            "end is a section's last 15 frames, the training buffer the 10 before).</p>"
         ),
         _image(figures.get("split", Path()), "section split of one run"),
         (

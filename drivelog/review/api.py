@@ -535,7 +535,7 @@ class ReviewApi:
         return Response(200, "image/jpeg", image, (("Cache-Control", "max-age=3600"),))
 
     def _model_size(self) -> tuple[int, int]:
-        """(height, width) the frame shards hold, else the default model size (SPEC §4)."""
+        """(height, width) the frame shards hold, else the default model size (docs/spec.md §4)."""
         from drivelog.contracts.shards import DEFAULT_HEIGHT, DEFAULT_WIDTH, FRAMES_DIR
 
         manifest = self.root / FRAMES_DIR / "manifest.json"

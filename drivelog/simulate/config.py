@@ -51,8 +51,8 @@ leaves out every field of `LATER_FIELDS` that has its default):
     0 (default) .. 1: this share of a course's corners (drawn per corner from the seed and
     the course, so every run and every lap sweeps the same ones) is driven as a wide sweep at
     45-70 % of full lock instead of a sharp turn at 93-100 %. The ground truth calls a sweep a
-    turn; SPEC §2's rule does not (its peak never reaches 90), which is what real courses with
-    gentle curves do to it.
+    turn; docs/spec.md §2's rule does not (its peak never reaches 90), which is what real courses
+    with gentle curves do to it.
 ``people``
     K people who each walk once across the corridor in front of the car, at random times of the
     run (not the periodic walkers of ``Perturbations.distractors``).

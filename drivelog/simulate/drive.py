@@ -8,8 +8,8 @@ camera's exposure and the distractors.
 
 Ground truth is the geometry, not the labeller: a frame is in a turn when its path position lies
 where the turn's curvature exceeds the labeller's threshold (25 % of full lock); everything else
-is straight. Straights never exceed 82 % of full lock and turns hold 93-100 %, so SPEC §2's rule
-finds the same sections in the noiseless steering; the recorded steering's jitter is kept from
+is straight. Straights never exceed 82 % of full lock and turns hold 93-100 %, so docs/spec.md §2's
+rule finds the same sections in the noiseless steering; the recorded steering's jitter is kept from
 flipping any frame across the thresholds, so it finds them there too.
 """
 
@@ -46,7 +46,7 @@ if TYPE_CHECKING:
 
 MIN_TURN_RADIUS_M: Final = 0.6  # the vehicle's radius at full lock
 KAPPA_MAX: Final = 1.0 / MIN_TURN_RADIUS_M
-TURN_THRESHOLD: Final = 25.0  # SPEC §2, normalised steering
+TURN_THRESHOLD: Final = 25.0  # docs/spec.md §2, normalised steering
 PEAK_THRESHOLD: Final = 90.0
 CAMERA_AHEAD_M: Final = 0.15  # the camera sits this far ahead of the rear axle
 PWM: Final = SteeringCalibration(raw_left=1000.0, raw_center=1512.0, raw_right=2000.0)

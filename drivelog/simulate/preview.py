@@ -23,7 +23,7 @@ if TYPE_CHECKING:
 
     from drivelog.contracts.drive_log import GroundTruthSection
 
-END_FRAMES: Final = 15  # SPEC §2's section end
+END_FRAMES: Final = 15  # docs/spec.md §2's section end
 LABEL_ROWS: Final = 22
 
 

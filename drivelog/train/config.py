@@ -36,8 +36,8 @@ class TrainConfig:
     """Adam's L2 weight decay."""
     positive_weight: float = 1.0
     """Weight of a positive pair in the binary cross-entropy (torch's ``pos_weight``). The pairs
-    hold two negatives per positive (SPEC §5); 2.0 weighs the classes equally (the paper: 1.0;
-    on the simulator's lab courses 2.0 did not score better than 1.0)."""
+    hold two negatives per positive (docs/spec.md §5); 2.0 weighs the classes equally (the paper:
+    1.0; on the simulator's lab courses 2.0 did not score better than 1.0)."""
     views: bool = False
     """Each step, the frames of the reference windows and those of the test windows are seen
     through two random cameras (`drivelog.train.views`: shift ~ yaw, exposure, gamma, white
@@ -46,8 +46,8 @@ class TrainConfig:
     ensemble of 3 with views passed 7 of 12 lab drives against 10 without, so the demo leaves
     it off."""
     sections_per_step: int = 1
-    """Section batches (8 pairs of one section each, SPEC §5) stacked into one optimizer step.
-    1 is the paper's batch. More gives more pairs/s on the CPU but fewer updates per pair: at
+    """Section batches (8 pairs of one section each, docs/spec.md §5) stacked into one optimizer
+    step. 1 is the paper's batch. More gives more pairs/s on the CPU but fewer updates per pair: at
     the same learning rate 8 (64 pairs a step) learned far less from the same pairs
     (bench/train.py --quality), so raise the learning rate with it."""
     precision: Precision = "auto"
@@ -65,15 +65,15 @@ class TrainConfig:
     """Validate on at most this many validation section batches (None = all of them)."""
     keep_freed_memory: bool = True
     """Ask glibc to keep freed memory for reuse (mallopt, the runtime form of GLIBC_TUNABLES in
-    PERF-NOTES): 1.2-1.3x faster bf16 training at 8 pairs a step, the process holding ~1.3 GB.
-    Not applied with sections_per_step > 1: the larger, varying blocks fragment the heap
+    docs/performance.md): 1.2-1.3x faster bf16 training at 8 pairs a step, the process holding ~1.3
+    GB. Not applied with sections_per_step > 1: the larger, varying blocks fragment the heap
     (13 GB after 60 steps of 64 pairs)."""
     calibrate_threshold: bool = True
     """Naive classifier: after each epoch, set its cosine threshold to the one that separates
     a sample of training pairs best (the paper gives no rule; validation pairs stay unseen)."""
     val_pairs: str | None = None
     """A TOML file of held-out (teach, repeat) drive logs (`drivelog eval --pairs` format): at
-    every validation point the one-shot score (SPEC §8) of each pair is taken with the model
+    every validation point the one-shot score (docs/spec.md §8) of each pair is taken with the model
     being trained, its mean logged as ``val_oneshot`` in metrics.jsonl, and ``best.pt`` is the
     checkpoint with the highest mean (ties: the lower validation loss). Runs are cut by the
     dataset's label rule for their course. None: best.pt by validation loss, as the paper."""

@@ -1,4 +1,4 @@
-"""Training validation by the one-shot score (SPEC §8) on held-out (teach, repeat) pairs.
+"""Training validation by the one-shot score (docs/spec.md §8) on held-out (teach, repeat) pairs.
 
 The pair split's validation (loss, accuracy, AUROC) holds windows of the same runs as training,
 so it says nothing of a run the model never saw. `OneShotValidation` holds held-out pairs of drive
@@ -49,7 +49,8 @@ class OneShotValidation:
         cls, pairs_file: Path, *, sections: SectionsLike, model: MCNConfig
     ) -> OneShotValidation:
         """Decode every pair of ``pairs_file`` at ``model``'s frame size; ``sections``: where the
-        runs' sections come from (a dataset's `SectionSource`, a label config, None = SPEC §2)."""
+        runs' sections come from (a dataset's `SectionSource`, a label config, None = docs/spec.md
+        §2)."""
         from drivelog.evaluate.one_shot import load_repeat_run
         from drivelog.evaluate.table import named_pairs, read_pairs_file
         from drivelog.evaluate.teach import build_memory

@@ -14,8 +14,8 @@ For your own training loop::
             t = pair_tensors(batch)  # frames uint8 [F, C, H, W]; ref/test_index [8, 10]; label
             logits = model.forward_batch(t["frames"], t["ref_index"], t["test_index"])
 
-An item is one whole batch of the paper's (8 pairs from one section of one course, SPEC §5) with
-the distinct frames of its windows, so ``batch_size=None``: the loader does not stack items.
+An item is one whole batch of the paper's (8 pairs from one section of one course, docs/spec.md §5)
+with the distinct frames of its windows, so ``batch_size=None``: the loader does not stack items.
 Frames come from the memory-mapped frame cache (`drivelog.io.shards.PairReader`); a worker
 process opens its own.
 

@@ -1,4 +1,4 @@
-"""Train the MCN (or any variant of `MCNConfig`) on a dataset's pair shards (SPEC §5, §6).
+"""Train the MCN (or any variant of `MCNConfig`) on a dataset's pair shards (docs/spec.md §5, §6).
 
 ``train_mcn(DATASET, RUN_DIR, TrainConfig(...))`` reads the train and val splits with
 `drivelog.io.shards.PairReader` and trains with Adam and binary cross-entropy on the paper's
@@ -195,7 +195,7 @@ def train_on_batches(
 
     ``classes`` (naive classifier only) defaults to the section ends found in one pass over
     ``train``; ``steps_per_epoch`` sizes the progress bar; ``sections``: where the runs of
-    ``config.val_pairs`` take their sections (None: SPEC §2's rule). One run writes into
+    ``config.val_pairs`` take their sections (None: docs/spec.md §2's rule). One run writes into
     ``out_dir`` at a time: a second waits for the first (`hold_folder`), then finds its run there.
 
     ``world`` (torchrun's ranks, `drivelog.train.distributed.world_from_env`; None: one

@@ -1,4 +1,4 @@
-"""The one-shot metric (SPEC §8) against cases computed by hand, and its properties.
+"""The one-shot metric (docs/spec.md §8) against cases computed by hand, and its properties.
 
 Layout used by most cases: one section [0, 60) of 60 frames:
   E = [45, 60) (last 15), B = [30, 45) (the 15 before), body = [0, 30), n_j = 29.

@@ -1,4 +1,5 @@
-"""Teach (SPEC §7) on real factory drive logs: the memory queue, its file, and the label rule."""
+"""Teach (docs/spec.md §7) on real factory drive logs: the memory queue, its file, and the label
+rule."""
 
 from __future__ import annotations
 

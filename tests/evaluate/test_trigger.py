@@ -1,4 +1,4 @@
-"""The one trigger rule (SPEC §7) that the closed-loop replay and the navigator share."""
+"""The one trigger rule (docs/spec.md §7) that the closed-loop replay and the navigator share."""
 
 from __future__ import annotations
 

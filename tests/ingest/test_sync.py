@@ -1,5 +1,5 @@
-"""SPEC §1 synchronisation: nearest-timestamp stereo pairing, zero-order hold, gaps; the streaming
-synchroniser gives exactly what the array version gives."""
+"""docs/spec.md §1 synchronisation: nearest-timestamp stereo pairing, zero-order hold, gaps; the
+streaming synchroniser gives exactly what the array version gives."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""`LabelConfig`: SPEC §2's defaults, validation, and a strict round trip through JSON."""
+"""`LabelConfig`: docs/spec.md §2's defaults, validation, and a strict round trip through JSON."""
 
 from __future__ import annotations
 

@@ -35,7 +35,7 @@ def test_a_lap_driven_as_taps_gives_exactly_the_turns_of_the_smooth_lap(
     for found, true in zip(sections, truth, strict=True):
         assert abs(found.start - true.start) <= tolerance, (found, true)
         assert abs(found.stop - true.stop) <= tolerance, (found, true)
-    # the long sweep keeps a body before its end and buffer (SPEC's 15 + 10 frames)
+    # the long sweep keeps a body before its end and buffer (docs/spec.md's 15 + 10 frames)
     sweep = max((s for s in sections if s.direction is R), key=lambda s: s.n_frames)
     assert sweep.n_frames > 2.5 * fps > 25 + 10
     # the paper's rule sees the taps as many turns
@@ -191,8 +191,9 @@ def test_a_trailing_straight_shorter_than_a_section_end_is_no_section() -> None:
     steering = np.zeros(100)
     steering[12:88] = 100.0  # 12 straight frames at both ends: more than heading_gap_s (10)
     sections = split_run(steering, HEADING, fps=fps)
-    # the start keeps SPEC's first straight; the end's 12 frames have no body: the turn ends it
+    # the start keeps docs/spec.md's first straight; the end's 12 frames have no body: the turn ends
+    # it
     assert [(s.direction, s.start, s.stop) for s in sections] == [(S, 0, 12), (R, 12, 100)]
     end = dataclasses.replace(HEADING, end_frames=10)
     assert sequence_of(split_run(steering, end, fps=fps)) == (S, R, S)
-    assert sequence_of(split_run(steering, PAPER)) == (S, R, S)  # SPEC §2: maximal runs
+    assert sequence_of(split_run(steering, PAPER)) == (S, R, S)  # docs/spec.md §2: maximal runs

@@ -1,4 +1,4 @@
-"""SPEC §2's splitter: worked examples written out by hand, and properties."""
+"""docs/spec.md §2's splitter: worked examples written out by hand, and properties."""
 
 from __future__ import annotations
 

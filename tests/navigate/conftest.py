@@ -2,7 +2,7 @@
 checkpoints (an MCN and the task networks), all at 16 x 24 model-size frames.
 
 Course: straight 50, left 40, straight 45 frames (135; the teach and repeat runs differ by seed,
-i.e. by their image noise). Cut by SPEC §2 with E = the last 15 and B = the 15 before:
+i.e. by their image noise). Cut by docs/spec.md §2 with E = the last 15 and B = the 15 before:
   s0 [0, 50):    B = [20, 35), E = [35, 50)
   s1 [50, 90):   B = [60, 75), E = [75, 90)
   s2 [90, 135):  B = [105, 120), E = [120, 135)

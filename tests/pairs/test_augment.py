@@ -1,4 +1,4 @@
-"""The augmenters (SPEC §3) as pure functions on frame arrays and section tables."""
+"""The augmenters (docs/spec.md §3) as pure functions on frame arrays and section tables."""
 
 from __future__ import annotations
 

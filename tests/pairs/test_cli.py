@@ -79,7 +79,7 @@ def test_build_errors_are_one_line(tmp_path: Path) -> None:
 def test_stats_by_section_and_course(built_dataset: Path) -> None:
     result = runner.invoke(app, ["pairs", "stats", str(built_dataset)])
     assert result.exit_code == 0, result.output
-    assert "SPEC §5: 4 courses x 3.5 sections" in result.output
+    assert "docs/spec.md §5: 4 courses x 3.5 sections" in result.output
     assert "expected 12,312, found 12,312" in result.output
     assert "2 section(s) without negatives" in result.output
     result = runner.invoke(app, ["pairs", "stats", str(built_dataset), "--by", "course"])
@@ -100,7 +100,7 @@ def test_stats_exits_3_when_counts_break_the_formula(
     write_table(root / PAIRS_SECTIONS_PATH, sections, PAIRS_SECTIONS_COLUMNS, {})
     result = runner.invoke(app, ["pairs", "stats", str(root)])
     assert result.exit_code == 3
-    assert "warning: beta section 0: 324 positives, 648 negatives; SPEC §5 gives 361" in (
+    assert "warning: beta section 0: 324 positives, 648 negatives; docs/spec.md §5 gives 361" in (
         result.output
     )
 

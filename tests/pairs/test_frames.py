@@ -1,4 +1,5 @@
-"""Frames at model size (SPEC §4): the 1/8 DCT decode, INTER_AREA otherwise, mono, --size."""
+"""Frames at model size (docs/spec.md §4): the 1/8 DCT decode, INTER_AREA otherwise, mono,
+--size."""
 
 from __future__ import annotations
 

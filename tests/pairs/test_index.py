@@ -1,4 +1,5 @@
-"""The SPEC §5 pair builder as a pure function: counts, windows, near-negatives, batches, splits."""
+"""The docs/spec.md §5 pair builder as a pure function: counts, windows, near-negatives, batches,
+splits."""
 
 from __future__ import annotations
 

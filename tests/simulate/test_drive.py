@@ -1,4 +1,5 @@
-"""One run's plan: ground truth equals SPEC §2's labeller, human-like steering, PWM, drops."""
+"""One run's plan: ground truth equals docs/spec.md §2's labeller, human-like steering, PWM,
+drops."""
 
 from __future__ import annotations
 
@@ -66,7 +67,9 @@ def test_sections_follow_the_course_and_have_the_default_lengths() -> None:
         for s in plan.ground_truth:  # type: ignore[attr-defined]
             (straight if s.direction == "straight" else turn).append(s.stop - s.start)
     assert 40 <= np.median(straight) <= 120
-    assert np.mean(np.array(straight) > 35) > 0.9  # SPEC §5 negatives exist for most straights
+    assert (
+        np.mean(np.array(straight) > 35) > 0.9
+    )  # docs/spec.md §5 negatives exist for most straights
     assert min(turn) >= 20
     assert max(turn) <= 50
     assert 24 <= np.median(turn) <= 40

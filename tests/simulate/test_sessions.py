@@ -139,7 +139,7 @@ def test_session_sections_are_the_laps_turns_and_the_partial_laps() -> None:
         turns_per_lap = sum(d != STRAIGHT for d in truth.lap_directions)
         turns = sum(s.direction != STRAIGHT for s in plan.ground_truth)
         assert SESSION.laps * turns_per_lap <= turns <= (SESSION.laps + 2) * turns_per_lap
-        # analog steering: SPEC §2's rule finds exactly the ground truth
+        # analog steering: docs/spec.md §2's rule finds exactly the ground truth
         found = split_sections(plan.steering_norm)
         assert [(s.direction, s.start, s.stop) for s in found] == [
             (s.direction, s.start, s.stop) for s in plan.ground_truth
@@ -190,7 +190,7 @@ def test_pulsed_steering_is_taps_whose_windowed_mean_tracks_the_analog() -> None
     analog = np.convolve(plan.steering_clean, window, mode="same")
     assert np.corrcoef(pulsed, analog)[0, 1] > 0.9
     assert float(np.abs(pulsed - analog).mean()) < 12.0
-    # SPEC §2's rule counts correction taps as turns: that is the condition being simulated
+    # docs/spec.md §2's rule counts correction taps as turns: that is the condition being simulated
     assert len(split_sections(norm)) > len(plan.ground_truth)
 
 
@@ -372,7 +372,7 @@ def test_gentle_turns_sweep_the_same_corners_in_every_lap() -> None:
         assert not all(swept[0])
         for lap in peaks_per_lap:
             assert all(40 < peak < 80 or peak > 92 for peak in lap)
-        # SPEC §2's rule misses the sweeps (their steering never reaches 90)
+        # docs/spec.md §2's rule misses the sweeps (their steering never reaches 90)
         found = sum(s.direction != STRAIGHT for s in split_sections(plan.steering_norm))
         truth_turns = sum(s.direction != STRAIGHT for s in plan.ground_truth)
         assert found < truth_turns
