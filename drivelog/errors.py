@@ -32,11 +32,6 @@ class DriveLogFileError(DrivelogError):
     written as asked. (Not `DrivelogError`, the base of every drivelog error.)"""
 
 
-DriveLogError = DriveLogFileError
-"""The old name of `DriveLogFileError`, one capital away from `DrivelogError`; kept so that code
-catching it still works. New code uses `DriveLogFileError`."""
-
-
 class IngestError(DrivelogError):
     """A recording could not be turned into a drive log."""
 

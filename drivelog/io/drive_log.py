@@ -37,7 +37,7 @@ from drivelog.contracts.drive_log import (
     camera_frame_id,
     image_topic,
 )
-from drivelog.errors import ContractError, DriveLogError
+from drivelog.errors import ContractError, DriveLogFileError
 from drivelog.io.atomic import is_partial, partial_path
 from drivelog.io.mcap_stream import StockWriter
 from drivelog.io.protobuf_wire import (
@@ -58,7 +58,9 @@ CONTROL_CALIBRATION_KEY: Final = "steering_calibration"  # in the /control chann
 
 def _compression(name: str) -> str:
     if name not in CHUNK_COMPRESSIONS:
-        raise DriveLogError(f"unknown chunk compression {name!r}; use one of {CHUNK_COMPRESSIONS}")
+        raise DriveLogFileError(
+            f"unknown chunk compression {name!r}; use one of {CHUNK_COMPRESSIONS}"
+        )
     return name
 
 
@@ -135,9 +137,9 @@ class DriveLogWriter:
         from mcap_protobuf.schema import build_file_descriptor_set
 
         if not cameras:
-            raise DriveLogError(f"{path}: a drive log needs at least one camera")
+            raise DriveLogFileError(f"{path}: a drive log needs at least one camera")
         if format_version not in READABLE_DRIVE_LOG_VERSIONS:
-            raise DriveLogError(
+            raise DriveLogFileError(
                 f"{path}: drivelog writes drive log format versions "
                 f"{', '.join(map(str, READABLE_DRIVE_LOG_VERSIONS))}, not {format_version}"
             )
@@ -231,12 +233,12 @@ class DriveLogWriter:
     ) -> int:
         """Append one frame (an image per camera, in camera order); returns its index."""
         if len(images) != len(self.cameras):
-            raise DriveLogError(
+            raise DriveLogFileError(
                 f"{self.path}: frame {self.frame_count} has {len(images)} images "
                 f"for {len(self.cameras)} cameras"
             )
         if self.last_time_ns is not None and log_time_ns < self.last_time_ns:
-            raise DriveLogError(
+            raise DriveLogFileError(
                 f"{self.path}: frame {self.frame_count} at {log_time_ns} ns goes back in time "
                 f"(previous frame at {self.last_time_ns} ns)"
             )
@@ -279,14 +281,14 @@ class DriveLogWriter:
     def finish(self, meta: DriveLogMeta) -> DriveLogMeta:
         """Write the metadata record, close the file and rename it into place."""
         if tuple(meta.cameras) != self.cameras:
-            raise DriveLogError(
+            raise DriveLogFileError(
                 f"{self.path}: metadata lists cameras {meta.cameras}, the writer has {self.cameras}"
             )
         if (
             self.steering_calibration is not None
             and meta.steering_calibration != self.steering_calibration
         ):
-            raise DriveLogError(
+            raise DriveLogFileError(
                 f"{self.path}: metadata's steering calibration {meta.steering_calibration} is not "
                 f"the one written with /control ({self.steering_calibration})"
             )
@@ -349,7 +351,7 @@ def control_table_bytes(rows: Sequence[tuple[int, int, float, float, float, int]
 
 def read_attachment(stream: IO[bytes], index: Any) -> bytes:
     """The data of the attachment an ``AttachmentIndex`` points at: one read of its record,
-    its CRC checked where written. `DriveLogError` if the record is not what the index says."""
+    its CRC checked where written. `DriveLogFileError` if the record is not what the index says."""
     from drivelog.io.mcap_records import RecordError, parse_attachment
 
     stream.seek(int(index.offset))
@@ -357,9 +359,11 @@ def read_attachment(stream: IO[bytes], index: Any) -> bytes:
     try:
         attachment = parse_attachment(record)
     except RecordError as err:
-        raise DriveLogError(f"the attachment {index.name!r} at byte {index.offset}: {err}") from err
+        raise DriveLogFileError(
+            f"the attachment {index.name!r} at byte {index.offset}: {err}"
+        ) from err
     if attachment.name != index.name:
-        raise DriveLogError(
+        raise DriveLogFileError(
             f"the attachment at byte {index.offset} is {attachment.name!r}, the summary says "
             f"{index.name!r}"
         )
@@ -375,19 +379,20 @@ def control_table_index(summary: Any) -> Any | None:
 
 def read_control_table(stream: IO[bytes], index: Any, path: Path) -> ControlTable:
     """The control table an ``AttachmentIndex`` points at: one read of its record, its CRC and
-    columns checked. `DriveLogError` naming ``path`` when it is damaged or not a control table."""
+    columns checked. `DriveLogFileError` naming ``path`` when it is damaged or not a control
+    table."""
     import io
 
     try:
         data = read_attachment(stream, index)
-    except DriveLogError as err:
-        raise DriveLogError(
+    except DriveLogFileError as err:
+        raise DriveLogFileError(
             f"{path}: {err}; check it with `drivelog doctor {path}`, re-ingest it to rewrite it"
         ) from err
     try:
         table = np.lib.format.read_array(io.BytesIO(data), allow_pickle=False)
     except (ValueError, EOFError, OSError) as err:
-        raise DriveLogError(
+        raise DriveLogFileError(
             f"{path}: the control table is not a readable .npy ({err}); check it with "
             f"`drivelog doctor {path}`"
         ) from err
@@ -397,7 +402,7 @@ def read_control_table(stream: IO[bytes], index: Any, path: Path) -> ControlTabl
         or table.dtype.names != names
         or not np.array_equal(table["frame_index"], np.arange(len(table)))
     ):
-        raise DriveLogError(
+        raise DriveLogFileError(
             f"{path}: the control table's columns or frame indexes are not "
             f"{CONTROL_TABLE_ATTACHMENT}'s; check it with `drivelog doctor {path}`"
         )
@@ -436,7 +441,7 @@ class Frame:
 
 
 class DriveLogReader:
-    """Read a drive log. Raises `DriveLogError`/`ContractError` naming the file on bad input."""
+    """Read a drive log. Raises `DriveLogFileError`/`ContractError` naming the file on bad input."""
 
     def __init__(self, path: Path, *, stream: IO[bytes] | None = None) -> None:
         """``stream``: the file opened (binary, seekable) by the caller, who may wrap it; the
@@ -446,14 +451,14 @@ class DriveLogReader:
 
         self.path = Path(path)
         if not self.path.is_file():
-            raise DriveLogError(f"{self.path}: no such drive log file")
+            raise DriveLogFileError(f"{self.path}: no such drive log file")
         from drivelog.io.mcap_stream import check_summary
 
         self._stream = self.path.open("rb") if stream is None else stream
         damage = check_summary(self._stream, self.path.stat().st_size)
         if damage is not None and damage.start_ns is None and "CRC" in damage.what:
             self._stream.close()
-            raise DriveLogError(damage_message(self.path, damage))
+            raise DriveLogFileError(damage_message(self.path, damage))
         self._stream.seek(0)
         try:
             self._reader = SeekingReader(self._stream)
@@ -465,15 +470,15 @@ class DriveLogReader:
 
             what = not_an_mcap(self.path)
             if what is not None:
-                raise DriveLogError(what) from err
-            raise DriveLogError(
+                raise DriveLogFileError(what) from err
+            raise DriveLogFileError(
                 f"{self.path}: not a readable MCAP file, truncated or corrupt ({err}); check it "
                 f"with `drivelog doctor {self.path}`; recover its readable part with "
                 "`drivelog ingest`"
             ) from err
         if summary is None or (not summary.chunk_indexes and not summary.statistics):
             self._stream.close()
-            raise DriveLogError(
+            raise DriveLogFileError(
                 f"{self.path}: the MCAP has no summary section (unfinished or truncated); "
                 f"re-ingest it with `drivelog ingest {self.path}` to recover the readable part"
             )
@@ -492,7 +497,9 @@ class DriveLogReader:
                     record = metadata.metadata
         except (McapError, ValueError, OSError, EOFError, struct.error) as err:
             self._stream.close()
-            raise DriveLogError(f"{self.path}: cannot read the metadata records ({err})") from err
+            raise DriveLogFileError(
+                f"{self.path}: cannot read the metadata records ({err})"
+            ) from err
         if record is None:
             self._stream.close()
             raise ContractError(
@@ -553,7 +560,9 @@ class DriveLogReader:
                     verified=self._verified,
                 )
             except DamageError as damage:
-                raise DriveLogError(damage_message(self.path, damage, self._origin_ns)) from damage
+                raise DriveLogFileError(
+                    damage_message(self.path, damage, self._origin_ns)
+                ) from damage
             return
         for _schema, channel, message in self._reader.iter_messages(
             topics=topics, starting_at=start_ns, ending_before=stop_ns
@@ -567,7 +576,7 @@ class DriveLogReader:
         if self._controls is None and self._control_table is not None:
             table = read_control_table(self._stream, self._control_table, self.path)
             if self.meta.frame_count and len(table) != self.meta.frame_count:
-                raise DriveLogError(
+                raise DriveLogFileError(
                     f"{self.path}: the control table holds {len(table)} frames, the metadata "
                     f"says {self.meta.frame_count}; check it with `drivelog doctor {self.path}`"
                 )
@@ -589,7 +598,7 @@ class DriveLogReader:
             array = np.array(rows, dtype=np.float64).reshape(-1, 5)
             frame_index = np.array([r[0] for r in rows], dtype=np.int64)
             if len(frame_index) and not np.array_equal(frame_index, np.arange(len(frame_index))):
-                raise DriveLogError(
+                raise DriveLogFileError(
                     f"{self.path}: control frame indexes are not 0..{len(frame_index) - 1}; "
                     f"check it with `drivelog doctor {self.path}`"
                 )
@@ -635,7 +644,7 @@ class DriveLogReader:
                 yield self._frame(next_index, parts, controls)
                 next_index += 1
         if next_index < stop:
-            raise DriveLogError(
+            raise DriveLogFileError(
                 f"{self.path}: frame {next_index} is incomplete (a camera image or its control is "
                 f"missing); check it with `drivelog doctor {self.path}`"
             )
@@ -698,7 +707,7 @@ def read_model_frames(
             try:
                 frame_to_model_size(frame.images, height, width, source_size=size, out=out[k])
             except ImageDecodeError as err:
-                raise DriveLogError(
+                raise DriveLogFileError(
                     f"{path}: frame {frame.index} has an undecodable image; "
                     f"re-ingest the recording (ingest skips and counts corrupt frames)"
                 ) from err

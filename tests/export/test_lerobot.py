@@ -21,7 +21,7 @@ import pytest
 from typer.testing import CliRunner
 
 from cli.app import app
-from drivelog.errors import ContractError, DriveLogError, ExportError
+from drivelog.errors import ContractError, DriveLogFileError, ExportError
 from drivelog.export.lerobot import (
     CODEBASE_VERSION,
     DIRECTION_CODES,
@@ -266,7 +266,7 @@ def test_a_missing_drive_log_fails_whole(labelled: Path, tmp_path: Path) -> None
     shutil.copytree(labelled.parent, copy)
     (copy / "drives" / "run2.mcap").unlink()
     out = tmp_path / "out"
-    with pytest.raises((DriveLogError, ContractError, ExportError), match="run2"):
+    with pytest.raises((DriveLogFileError, ContractError, ExportError), match="run2"):
         export_lerobot(copy / "dataset", out)
     assert list(tmp_path.iterdir()) == [copy]
 

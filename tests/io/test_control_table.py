@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from drivelog.contracts.drive_log import CONTROL_TABLE_ATTACHMENT, CONTROL_TOPIC
-from drivelog.errors import DriveLogError
+from drivelog.errors import DriveLogFileError
 from drivelog.io.drive_log import CameraImage, DriveLogReader, DriveLogWriter
 from tests.factories import PWM, make_drive_log, steering_profile
 
@@ -122,7 +122,7 @@ def test_a_damaged_control_table_is_a_one_line_error(stereo: Path, tmp_path: Pat
     path.write_bytes(bytes(data))
     with (
         DriveLogReader(path) as reader,
-        pytest.raises(DriveLogError, match=r"drivelog\.controls.*fails its CRC"),
+        pytest.raises(DriveLogFileError, match=r"drivelog\.controls.*fails its CRC"),
     ):
         reader.controls()
 
@@ -191,7 +191,7 @@ def test_a_drive_log_cut_short_is_salvaged_from_control_and_gets_a_table(
     from drivelog.ingest import IngestConfig, ingest_sources
 
     cut = _cut_before_table(stereo, tmp_path, after)
-    with pytest.raises(DriveLogError, match="truncated"):
+    with pytest.raises(DriveLogFileError, match="truncated"):
         DriveLogReader(cut)
     config = IngestConfig(calibration=PWM)
     (cut_output,) = ingest_sources([cut], tmp_path / "out-cut", config).outputs
@@ -237,5 +237,5 @@ def test_the_writer_writes_version_1_on_request(stereo: Path, tmp_path: Path) ->
         assert reader.meta.format_version == 1
         assert reader._control_table is None
     np.testing.assert_array_equal(controls.steering_norm, table.steering_norm)  # type: ignore[attr-defined]
-    with pytest.raises(DriveLogError, match="not 3"):
+    with pytest.raises(DriveLogFileError, match="not 3"):
         DriveLogWriter(tmp_path / "v3.mcap", cameras=("c",), format_version=3)

@@ -11,7 +11,7 @@ import pytest
 from mcap.reader import make_reader
 
 from drivelog.contracts.dataset import INFO_PATH, Direction, RunStatus
-from drivelog.errors import DriveLogError, FormatVersionError, LabelError
+from drivelog.errors import DriveLogFileError, FormatVersionError, LabelError
 from drivelog.io import dataset as dataset_io
 from drivelog.io.atomic import sha256_file
 from drivelog.io.dataset import read_dataset
@@ -291,7 +291,7 @@ def test_find_drive_logs_expands_folders_and_skips_label_files(tmp_path: Path) -
 def test_a_file_that_is_not_a_drive_log_is_an_error(tmp_path: Path) -> None:
     path = tmp_path / "junk.mcap"
     path.write_bytes(b"not an mcap")
-    with pytest.raises(DriveLogError, match=r"junk.mcap: not a readable MCAP"):
+    with pytest.raises(DriveLogFileError, match=r"junk.mcap: not a readable MCAP"):
         label_drives([path], tmp_path / "ds", LabelConfig())
 
 
