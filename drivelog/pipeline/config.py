@@ -311,11 +311,13 @@ class DemoSize:
     test_courses: int = 2
     test_runs: int = 2
     # an ensemble of 3 seeds, each a smaller extractor (32 filters, 25-d embedding) on
-    # standardised frames trained 2,000 steps of 8 pairs (~7 minutes in all here): one model's
-    # false alarms and missed triggers on an unseen building are its own, the mean damps them;
+    # standardised frames trained 500 steps of 8 pairs: one model's false alarms and missed
+    # triggers on an unseen building are its own, the mean damps them (single members of the
+    # same recipe passed 4, 1 and 3 of the 4 lab pairs; 2,000 steps did not pass more); 500 is
+    # what fits the demo's 10 minutes in fp32 on a 2-core AVX2 CPU (~4 minutes of training);
     # positives whose test window enters the end 6 frames early
     train_members: int = 3
-    train_steps: int = 2000
+    train_steps: int = 500
     model_options: tuple[tuple[str, Any], ...] = (
         ("filters", 32),
         ("embedding", 25),
