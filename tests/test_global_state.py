@@ -125,3 +125,33 @@ def test_a_renderer_leaves_opencvs_threads_and_plots_leave_matplotlibs_backend(
         tmp_path,
     )
     assert lines == ["3", "svg", "True", "svg", "True"]
+
+
+def test_training_puts_torchs_threads_back(tmp_path: Path) -> None:
+    """`drivelog train --threads 2` trains on 2 threads and leaves the caller's count as it was."""
+    lines = _run(
+        """
+        import shutil
+        import sys
+        from pathlib import Path
+
+        import torch
+        from typer.testing import CliRunner
+
+        from drivelog_cli.app import app
+
+        tmp = Path(sys.argv[1])
+        shutil.copytree(Path("tests/fixtures/formats/shards-v1"), tmp / "shards")
+        shutil.copytree(Path("tests/fixtures/formats/drive-log-v1"), tmp / "drive-log-v1")
+        torch.set_num_threads(1)
+        result = CliRunner().invoke(app, [
+            "train", str(tmp / "shards"), "-o", str(tmp / "run"), "--filters", "8",
+            "--embedding", "8", "--layers", "2", "--threads", "2", "--precision", "fp32",
+            "--max-steps", "2", "--val-batches", "1", "--no-keep-freed-memory", "-q",
+        ])
+        print(result.exit_code in (0, 3), (tmp / "run" / "best.pt").is_file())
+        print(torch.get_num_threads())
+        """,
+        tmp_path,
+    )
+    assert lines == ["True", "True", "1"]

@@ -59,6 +59,7 @@ from drivelog.train.core import (
     epoch_timing,
     resolve_device,
     resolve_precision,
+    torch_threads,
     write_metrics_log,
 )
 
@@ -313,7 +314,23 @@ def train_steer_on_samples(
     progress: Progress = NULL_PROGRESS,
     dataset: dict[str, Any] | None = None,
 ) -> SteerTrainResult:
-    """The training loop over ``samples`` whose ``rows`` index ``frames`` (uint8 [R, C, H, W])."""
+    """The training loop over ``samples`` whose ``rows`` index ``frames`` (uint8 [R, C, H, W]);
+    torch's threads are ``config.threads`` while it runs and the caller's again after it."""
+    with torch_threads(config.threads):
+        return _train_steer_on_samples(
+            samples, frames, out_dir, config, progress=progress, dataset=dataset
+        )
+
+
+def _train_steer_on_samples(
+    samples: SteerSamples,
+    frames: np.ndarray,
+    out_dir: Path,
+    config: SteerTrainConfig,
+    *,
+    progress: Progress,
+    dataset: dict[str, Any] | None,
+) -> SteerTrainResult:
     import torch
 
     from drivelog.navigate.steer_model import build_steer_model
@@ -336,8 +353,6 @@ def train_steer_on_samples(
         raise TrainError(
             "every frame is held out for validation; lower --val-fraction or use --split block"
         )
-    if config.threads is not None:
-        torch.set_num_threads(config.threads)
     if config.keep_freed_memory:
         keep_freed_memory()
     device = resolve_device(config.device)

@@ -54,6 +54,23 @@ class EpochTiming:
         return dataclasses.asdict(self)
 
 
+@contextmanager
+def torch_threads(threads: int | None) -> Iterator[None]:
+    """torch's CPU threads set to ``threads`` for the block and put back after it (None: left
+    as they are): a training run asks for its threads without changing the caller's."""
+    if threads is None:
+        yield
+        return
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(threads)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
 def epoch_timing(timings: Iterable[EpochTiming], epoch: int, step: int) -> EpochTiming | None:
     """The timing of the epoch validated at (``epoch``, ``step``), or None when it was not kept."""
     return next((t for t in timings if (t.epoch, t.step) == (epoch, step)), None)

@@ -61,6 +61,7 @@ from drivelog.train.core import (
     epoch_seed,
     resolve_device,
     resolve_precision,
+    torch_threads,
 )
 from drivelog.train.epochs import EpochMetrics, TrainResult
 from drivelog.train.run_state import (
@@ -214,7 +215,7 @@ def train_on_batches(
     device = resolve_device(config.device)
     if not world.main:
         progress = NULL_PROGRESS
-    with session(world, device):
+    with session(world, device), torch_threads(config.threads):
         if not world.main:  # rank 0 alone writes out_dir: the others need not see it
             return _train_on_batches(
                 train, val, Path(out_dir), config, progress=progress, classes=classes,
@@ -258,8 +259,6 @@ def _train_on_batches(
     out_dir = Path(out_dir)
     last_path, best_path = out_dir / LAST_NAME, out_dir / BEST_NAME
     warnings: list[str] = []
-    if config.threads is not None:
-        torch.set_num_threads(config.threads)
     if config.keep_freed_memory and config.sections_per_step == 1:
         keep_freed_memory()
     elif config.keep_freed_memory:
