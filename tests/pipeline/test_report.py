@@ -234,7 +234,8 @@ def test_a_report_link_opens_the_eval_view_and_a_click_shows_the_repeat_frame(
     with Browser(CHROMIUM, tmp_path / "profile", width=1400, height=1400) as browser:
         browser.goto(link.replace(REVIEW_ADDRESS, eval_served.rstrip("/") + "/"))
         summary = browser.wait_for(
-            f"document.getElementById('eval-result').value === {json.dumps(wanted)}"
+            "state.started"
+            f" && document.getElementById('eval-result').value === {json.dumps(wanted)}"
             " && state.eval && state.eval.id === document.getElementById('eval-result').value"
             " && document.getElementById('eval-summary').textContent",
             "the linked eval result shown",
@@ -248,25 +249,34 @@ def test_a_report_link_opens_the_eval_view_and_a_click_shows_the_repeat_frame(
         section = browser.evaluate("state.eval.sections[1]")
         frame = (section["start"] + section["stop"]) // 2
         n = browser.evaluate("state.eval.predictions.length")
-        box = browser.evaluate(
-            "(() => { const c = document.getElementById('eval-trace');"
-            " c.scrollIntoView({block: 'center'}); const r = c.getBoundingClientRect();"
-            " return [r.x, r.y, r.width, r.height]; })()"
-        )
-        x = box[0] + (frame + 0.5) / n * box[2]
-        for kind in ("mousePressed", "mouseReleased"):
-            browser.call(
-                "Input.dispatchMouseEvent",
-                {"type": kind, "x": x, "y": box[1] + box[3] / 2, "button": "left", "clickCount": 1},
+        clicked, caption = None, ""
+        for _attempt in range(5):  # a layout still settling below the trace can move it
+            box = browser.evaluate(
+                "(() => { const c = document.getElementById('eval-trace');"
+                " c.scrollIntoView({block: 'center'}); const r = c.getBoundingClientRect();"
+                " return [r.x, r.y, r.width, r.height]; })()"
             )
-        caption = browser.wait_for(
-            "!document.getElementById('eval-view').hidden"
-            " && document.getElementById('eval-frame').complete"
-            " && document.getElementById('eval-frame').naturalWidth > 0"
-            " && document.getElementById('eval-caption').textContent",
-            "the repeat run's frame under the cursor",
-        )
-        clicked = browser.evaluate("state.evalFrame")
+            x = box[0] + (frame + 0.5) / n * box[2]
+            for kind in ("mousePressed", "mouseReleased"):
+                browser.call(
+                    "Input.dispatchMouseEvent",
+                    {"type": kind, "x": x, "y": box[1] + box[3] / 2, "button": "left",
+                     "clickCount": 1},
+                )  # fmt: skip
+            caption = browser.wait_for(
+                "!document.getElementById('eval-view').hidden"
+                " && state.evalFrame !== null && state.evalFrame !== undefined"
+                " && document.getElementById('eval-frame').complete"
+                " && document.getElementById('eval-frame').naturalWidth > 0"
+                " && document.getElementById('eval-caption').textContent.startsWith("
+                "'frame ' + state.evalFrame + ' ')"
+                " && document.getElementById('eval-caption').textContent",
+                "the repeat run's frame under the cursor",
+            )
+            clicked = browser.evaluate("state.evalFrame")
+            if abs(clicked - frame) <= 1:
+                break
+        assert clicked is not None
         assert abs(clicked - frame) <= 1
         assert caption.startswith(f"frame {clicked} of the repeat run: p ")
         assert f"section 1 ({section['direction']})" in caption

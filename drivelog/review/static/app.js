@@ -17,6 +17,7 @@ const state = {
   consistency: {},
   eval: null, // the eval result shown (--eval)
   evalFrame: null, // the frame under the eval cursor (its image shown), or null
+  started: false, // main() is done: the first run, an eval result and their scrolling shown
   pairs: null, // the selected section's pairs (drivelog pairs build)
   pairsKey: "",
 };
@@ -724,6 +725,7 @@ async function main() {
     if (course) setStatus(`no run ${JSON.stringify(run || "")} of course ${JSON.stringify(course)} in this dataset; showing ${first.course_id}/${first.runs[0].run_id}`, "error");
   }
   await loadEval(wanted);
+  state.started = true;
 }
 
 main();
