@@ -287,8 +287,7 @@ def test_a_report_link_opens_the_eval_view_and_a_click_shows_the_repeat_frame(
 
         (_shots(tmp_path) / "review-eval.png").write_bytes(base64.b64decode(data))
         # an id the eval folder does not have is said in the page
-        browser.goto(f"{eval_served.rstrip('/')}/#eval=perturbed/runs/nobody/none")
-        browser.call("Page.reload")
+        browser.load(f"{eval_served.rstrip('/')}/#eval=perturbed/runs/nobody/none")
         error = browser.wait_for(
             "document.getElementById('status').className === 'error'"
             " && document.getElementById('status').textContent.includes('nobody')"

@@ -124,6 +124,16 @@ class Browser:
     def goto(self, url: str) -> None:
         self.call("Page.navigate", {"url": url})
 
+    def load(self, url: str) -> None:
+        """Open ``url`` as a new document, even where only its hash differs from the current one.
+
+        A same-document navigation followed by ``Page.reload`` races: the reload can be taken
+        before the hash has changed and load the old address. Going through about:blank cannot.
+        """
+        self.goto("about:blank")
+        self.wait_for("location.href === 'about:blank'", "about:blank")
+        self.goto(url)
+
     def wait_for(self, expression: str, what: str) -> Any:
         """Poll ``expression`` until it is truthy (a state, whatever the machine's speed)."""
         deadline = time.monotonic() + WAIT_S

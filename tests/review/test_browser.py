@@ -153,10 +153,7 @@ def test_an_unknown_run_and_a_malformed_overrides_file_are_said_in_the_page(
         assert 'no run "r9"' in error
         path = workspace / "ds" / OVERRIDES_PATH
         path.write_text('{"format": "drivelog-overrides", "runs": 3}')
-        browser.goto(f"{served}#{COURSE}/r0")  # the same document: only its hash changes
-        browser.call("Page.reload")
-        # the old document's line says "error" too until the reload replaces it: wait for
-        # the new one's, by what it says
+        browser.load(f"{served}#{COURSE}/r0")
         error = browser.wait_for(
             "document.getElementById('status').className === 'error'"
             " && document.getElementById('status').textContent.includes('overrides')"
