@@ -21,8 +21,10 @@ if TYPE_CHECKING:
 
     from drivelog.progress import ProgressTask
 
-stderr = Console(stderr=True)
-stdout = Console()
+# soft_wrap: a line is never broken at the terminal's width (80 columns when piped), so a path
+# stays whole for the user to copy and for a script to read; tables still fit the width
+stderr = Console(stderr=True, soft_wrap=True)
+stdout = Console(soft_wrap=True)
 
 
 class _RichTask:

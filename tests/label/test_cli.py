@@ -97,6 +97,20 @@ def test_label_refuses_an_unknown_drive_log_version(tmp_path: Path) -> None:
     assert result.stderr.startswith(f"error: {junk}: not a readable MCAP file")
 
 
+def test_a_long_output_path_is_printed_whole_on_one_line(
+    course_folder: Path, tmp_path: Path
+) -> None:
+    # rich breaks lines at the terminal's width (80 columns when piped) unless told not to: a
+    # path cut in two cannot be copied or read by a script
+    ds = tmp_path / "ds"
+    runner.invoke(app, ["label", str(course_folder), "-o", str(ds), "-q"])
+    out = tmp_path / ("a-folder-name-long-enough-to-pass-eighty-columns-" * 2) / "course.png"
+    result = runner.invoke(app, ["plot", "course", str(ds), "c1", "-o", str(out)])
+    assert result.exit_code == 0, result.output
+    assert len(f"wrote {out}") > 120
+    assert f"wrote {out}\n" in result.stdout
+
+
 def test_plot_sections_and_course(course_folder: Path, tmp_path: Path) -> None:
     runner.invoke(app, ["label", str(course_folder), "-o", str(tmp_path / "ds"), "-q"])
     run = course_folder / "c1-r0.mcap"
