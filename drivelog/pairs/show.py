@@ -31,8 +31,8 @@ class ContactSheet:
     pair_ids: tuple[int, ...]
 
 
-def _strip(frames: np.ndarray) -> np.ndarray:
-    """``[10, C, H, W]`` -> ``H x 10W x 3`` RGB of the first camera, 1-pixel gaps."""
+def window_strip(frames: np.ndarray) -> np.ndarray:
+    """``[10, C, H, W]`` -> ``H x (10W + 9) x 3`` RGB of the first camera, 1-pixel white gaps."""
     images = frames[:, :3].transpose(0, 2, 3, 1)
     gap = np.full((images.shape[1], 1, 3), 255, dtype=np.uint8)
     parts: list[np.ndarray] = []
@@ -101,7 +101,7 @@ def render_contact_sheet(
         ref_start, test_start = int(row["ref_start"]), int(row["test_start"])
         ref = read_shard_frames(root, course, str(row["ref_run"]), ref_start, ref_start + 10)
         test = read_shard_frames(root, course, str(row["test_run"]), test_start, test_start + 10)
-        strips.append((row, _strip(ref), _strip(test)))
+        strips.append((row, window_strip(ref), window_strip(test)))
     height, width = strips[0][1].shape[:2]
     left_in, right_in, top_in = 1.1, 0.2, 0.5
     strip_w = 10.0 - left_in - right_in

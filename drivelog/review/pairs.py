@@ -136,13 +136,15 @@ class PairsView:
         """The reference window above the test window (first camera, model size) as a PNG."""
         import cv2
 
+        from drivelog.pairs.show import window_strip
+
         course = str(pair["course_id"])
         strips = []
         for run, start in (
             (pair["ref_run"], pair["ref_start"]),
             (pair["test_run"], pair["test_start"]),
         ):
-            strips.append(_strip(self.window(course, str(run), int(start))))
+            strips.append(window_strip(self.window(course, str(run), int(start))))
         gap = np.full((3, strips[0].shape[1], 3), 255, np.uint8)
         image = np.concatenate([strips[0], gap, strips[1]], axis=0)
         ok, data = cv2.imencode(".png", np.ascontiguousarray(image[:, :, ::-1]))
@@ -236,13 +238,3 @@ def _pair_record(row: dict[Any, Any]) -> dict[str, Any]:
         "test_start": int(row["test_start"]),
         "image": f"/api/pairs/{pair_id}.png",
     }
-
-
-def _strip(frames: np.ndarray) -> np.ndarray:
-    """``[10, C, H, W]`` -> ``H x (10W + 9) x 3`` RGB of the first camera, 1-pixel gaps."""
-    images = frames[:, :3].transpose(0, 2, 3, 1)
-    gap = np.full((images.shape[1], 1, 3), 255, dtype=np.uint8)
-    parts: list[np.ndarray] = []
-    for image in images:
-        parts.extend((image, gap))
-    return np.concatenate(parts[:-1], axis=1)
