@@ -1,6 +1,6 @@
 """One-shot quality on laps: teach lap -> repeat lap, every ordered pair of held-out laps.
 
-    .venv/bin/python bench/oneshot_laps.py [--quick] [--real /work/realdata/hzy/mycar/data]
+    .venv/bin/python bench/oneshot_laps.py [--quick] [--real /work/realdata/hzy/mycar/data_3]
         [--work DIR] [--seed 0] [--max-steps 600] [--members 1] [--no-val-oneshot]
         [--train-args "..."]
 
@@ -27,18 +27,21 @@ continuous session of several laps. Everything goes through drivelog's CLI, as a
    (the paper's rule), so the gate's effect shows on the same pairs.
 
 ``--real TUB`` adds (c): a real recording of repeated passes (a Donkey tub whose recorder stopped
-while the car was carried back, e.g. /work/realdata/hzy/mycar/data), cut into passes at its time
-gaps (`drivelog ingest --split-gap`, ``--real-gap-s``; see bench/real_laps.py), labelled by the
-heading rule, every ordered pair of its first ``--real-passes`` ok passes, with the same
+while the car was carried back, e.g. mycar/data_3 of github.com/1506775595hzy/donkeycar: about 30
+passes of one course, a straight then a right-hand sweep; its mycar/data is no such recording:
+the recorder paused within passes too, and its pieces run 1 to 295 frames), cut into passes at
+its time gaps (`drivelog ingest --split-gap`, ``--real-gap-s``; see bench/real_laps.py), labelled
+by the heading rule, every ordered pair of its first ``--real-passes`` ok passes, with the same
 detectors (never trained on it).
 
 Prints ONE table: per split and detector, mean, median and pairs passing (every section passed,
 docs/spec.md §8; a pass can score under 0.5 when its sections pass with low accuracies). The same
 options and seed give the same table. The MCN's best.pt is chosen by the one-shot score on
 session r2 (``--val-pairs``; ``--no-val-oneshot``: by the pair split). The naive classifier
-trains ``--naive-steps`` (default a third of the MCN's). On the 2-core EPYC with other work
-running (load 8-13), ``--quick --real`` took 31 minutes (train 15, eval of 48 pairs x 3 detectors
-x gate and no gate 10); trim ``--courses``/``--unseen``/``--laps`` to go faster.
+trains ``--naive-steps`` (default a third of the MCN's). On the 2-core EPYC (AVX2) with nothing
+else running, ``--quick --unseen 4 --real data_3 --real-passes 10`` (126 pairs x 3 detectors x gate
+and no gate) took 265 s (train 46, eval 150); with other work running (load 8-13) a smaller
+``--quick --real`` took 31 minutes. Trim ``--courses``/``--unseen``/``--laps`` to go faster.
 """
 
 from __future__ import annotations
