@@ -531,7 +531,7 @@ def evaluate_loaded(
 def memory_gate(memory: Memory) -> GateConfig | None:
     """The progress gate a memory was taught with (None: a version 1 memory, or no gate)."""
     gate = memory.gate
-    return None if gate is None else GateConfig.from_dict(gate)
+    return None if gate is None else GateConfig.from_dict(gate, f"memory {memory.source}: gate")
 
 
 def open_loop_gate(

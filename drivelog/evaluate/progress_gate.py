@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING, Any, Final
 
 import numpy as np
 
+from drivelog.config_dict import check_keys, field_names
 from drivelog.errors import EvalError
 
 if TYPE_CHECKING:
@@ -66,9 +67,16 @@ class GateConfig:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> GateConfig:
-        known = {k: data[k] for k in cls.__dataclass_fields__ if k in data}
-        return cls(**known)
+    def from_dict(cls, data: dict[str, Any], what: str = "progress gate") -> GateConfig:
+        """The inverse of `to_dict`; an unknown key is an error naming the valid ones."""
+        check_keys(
+            data,
+            field_names(cls),
+            what,
+            error=EvalError,
+            hint="the memory was written by another drivelog version: teach it again",
+        )
+        return cls(**data)
 
 
 def progress_features(frames: np.ndarray) -> np.ndarray:

@@ -136,7 +136,9 @@ class MemoryDriver:
             )
         self.frame_shape = memory.frame_shape
         gate = memory.gate
-        self._gate = None if gate is None else GateConfig.from_dict(gate)
+        self._gate = (
+            None if gate is None else GateConfig.from_dict(gate, f"memory {memory.source}: gate")
+        )
         self._tracker = None
 
     def _start(self, tasks: list[int]) -> None:

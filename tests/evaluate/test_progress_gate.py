@@ -80,7 +80,13 @@ def test_progress_features_are_the_seqslam_thumbnail() -> None:
 
 def test_config_is_checked_and_round_trips() -> None:
     config = GateConfig(open_frames=25)
-    assert GateConfig.from_dict({**config.to_dict(), "unknown": 1}) == config
+    assert GateConfig.from_dict(config.to_dict()) == config
+    with pytest.raises(
+        EvalError,
+        match=r"m\.npz: gate: unknown key\(s\) unknown; valid keys are open_frames, start_slack, "
+        r"max_step, off_diagonal; the memory",
+    ):
+        GateConfig.from_dict({**config.to_dict(), "unknown": 1}, "m.npz: gate")
     with pytest.raises(EvalError, match="max_step >= 1"):
         GateConfig(max_step=0)
     with pytest.raises(EvalError, match="off_diagonal"):
