@@ -45,6 +45,7 @@ from drivelog.evaluate.progress_gate import (
     distances,
     gate_for,
     gate_probabilities,
+    memory_gate,
     progress_features,
 )
 from drivelog.evaluate.sections import SectionsLike, SectionSource, as_source
@@ -526,12 +527,6 @@ def evaluate_loaded(
         )
 
     return result(predictions, loop, True)
-
-
-def memory_gate(memory: Memory) -> GateConfig | None:
-    """The progress gate a memory was taught with (None: a version 1 memory, or no gate)."""
-    gate = memory.gate
-    return None if gate is None else GateConfig.from_dict(gate, f"memory {memory.source}: gate")
 
 
 def open_loop_gate(

@@ -32,6 +32,7 @@ from drivelog.errors import EvalError
 
 if TYPE_CHECKING:
     from drivelog.evaluate.seqslam import SeqSLAMScorer
+    from drivelog.io.memory import Memory
 
 PROGRESS_FEATURES: Final = "seqslam-grey-32x16-patch8"  # what `progress_features` computes
 
@@ -77,6 +78,12 @@ class GateConfig:
             hint="the memory was written by another drivelog version: teach it again",
         )
         return cls(**data)
+
+
+def memory_gate(memory: Memory) -> GateConfig | None:
+    """The progress gate a memory was taught with (None: a version 1 memory, or no gate)."""
+    gate = memory.gate
+    return None if gate is None else GateConfig.from_dict(gate, f"memory {memory.source}: gate")
 
 
 def progress_features(frames: np.ndarray) -> np.ndarray:

@@ -42,7 +42,12 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from drivelog.errors import NavigateError
-from drivelog.evaluate.progress_gate import GateConfig, ProgressTracker, progress_features
+from drivelog.evaluate.progress_gate import (
+    GateConfig,
+    ProgressTracker,
+    memory_gate,
+    progress_features,
+)
 from drivelog.evaluate.trigger import TriggerCounter
 from drivelog.io.memory import Memory
 from drivelog.model.channels import channel_mismatch
@@ -135,10 +140,7 @@ class MemoryDriver:
                 f"it with `drivelog teach RUN.mcap -o MEMORY.npz`"
             )
         self.frame_shape = memory.frame_shape
-        gate = memory.gate
-        self._gate = (
-            None if gate is None else GateConfig.from_dict(gate, f"memory {memory.source}: gate")
-        )
+        self._gate = memory_gate(memory)
         self._tracker = None
 
     def _start(self, tasks: list[int]) -> None:
