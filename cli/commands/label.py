@@ -107,6 +107,23 @@ def _course_rules(values: list[str]) -> dict[str, Rule]:
     return rules
 
 
+def _course_sequences(values: list[str]) -> dict[str, str]:
+    from drivelog.errors import LabelError
+    from drivelog.label.consistency import format_sequence, parse_sequence
+
+    sequences: dict[str, str] = {}
+    for value in values:
+        course, sep, text = value.partition("=")
+        example = "e.g. --course-sequence real=S,R"
+        if not sep or not course.strip():
+            raise LabelError(f"--course-sequence {value!r}: write COURSE=SEQUENCE, {example}")
+        try:
+            sequences[course.strip()] = format_sequence(parse_sequence(text))
+        except ValueError as exc:
+            raise LabelError(f"--course-sequence {value!r}: {exc}; {example}") from None
+    return sequences
+
+
 def label(  # noqa: PLR0917 - typer maps every flag to an argument
     drives: Annotated[
         list[Path],
@@ -126,6 +143,18 @@ def label(  # noqa: PLR0917 - typer maps every flag to an argument
             help=(
                 "COURSE=RULE: label this course with RULE (paper or heading), the others with "
                 "--rule. Repeatable."
+            ),
+            show_default=False,
+            rich_help_panel=SPLIT_PANEL,
+        ),
+    ] = None,
+    course_sequence: Annotated[
+        list[str] | None,
+        typer.Option(
+            help=(
+                "COURSE=SEQ: the sequence of directions COURSE was driven as (S, L, R, e.g. "
+                "real=S,R), in place of its runs' majority; runs that give another are left out "
+                "of pairing. For a recording whose runs take several routes. Repeatable."
             ),
             show_default=False,
             rich_help_panel=SPLIT_PANEL,
@@ -219,6 +248,7 @@ def label(  # noqa: PLR0917 - typer maps every flag to an argument
         output,
         config,
         course_rules=_course_rules(course_rule or []),
+        course_sequences=_course_sequences(course_sequence or []),
         foxglove=foxglove,
         progress=RichProgress(quiet=quiet),
     )

@@ -16,7 +16,8 @@ global one with the course's ``--course-rule``; read it with
 typical throttle, refine summary), ``option_changes``, ``repairs``, ``end_shifts``,
 ``warnings`` and ``summary`` (counts).
 
-A course's expected sequence is the one more than half of its usable runs give (docs/spec.md §2).
+A course's expected sequence is the one more than half of its usable runs give (docs/spec.md §2),
+or the one the user gives (``course_sequences``, `LabelConfig.sequence`).
 When none does (a tie, or every run its own), no run of the course is ok: each is ``inconsistent``
 with the reason, and the warning says what to try.
 """
@@ -41,11 +42,13 @@ from drivelog.io.atomic import atomic_path, sha256_file
 from drivelog.label.calibration import MIN_FULL_LOCK_NORM, full_lock_norm
 from drivelog.label.config import Calibration, LabelConfig, Rule
 from drivelog.label.consistency import (
+    Majority,
     Repair,
     align_sections,
     edit_distance,
     format_sequence,
     majority_sequence,
+    parse_sequence,
     sequence_of,
 )
 from drivelog.label.heading import typical_throttle, window_frames
@@ -329,13 +332,16 @@ def label_drives(
     config: LabelConfig,
     *,
     course_rules: Mapping[str, Rule | str] | None = None,
+    course_sequences: Mapping[str, str] | None = None,
     foxglove: bool = False,
     progress: Progress = NULL_PROGRESS,
 ) -> LabelResult:
     """Label drive logs (files or folders of them) into a dataset at ``out_dir``.
 
     ``config`` applies to every course; ``course_rules`` gives some courses another rule
-    (``{course_id: "heading"}``); an unknown course there is a `LabelError`.
+    (``{course_id: "heading"}``) and ``course_sequences`` the sequence some courses are
+    expected to give (``{course_id: "S R"}``, in place of their runs' majority); an unknown
+    course in either is a `LabelError`.
 
     Runs that cannot be labelled (too short, NaN steering) are ``unusable``; runs whose sequence
     disagrees with their course's are ``inconsistent``; both stay in ``meta/drives.parquet`` with
@@ -351,7 +357,8 @@ def label_drives(
     courses: dict[str, list[_Run]] = {}
     for run in sorted(runs, key=lambda r: r.key):
         courses.setdefault(run.meta.course_id, []).append(run)
-    job = _Labelling(runs, courses, _course_configs(config, course_rules or {}, courses))
+    configs = _course_configs(config, course_rules or {}, course_sequences or {}, courses)
+    job = _Labelling(runs, courses, configs)
     _split_runs(job, progress)
     if overrides is not None:
         _apply_overrides(job, overrides)
@@ -616,22 +623,28 @@ def _write_foxglove(job: _Labelling, progress: Progress) -> tuple[list[Path], li
 
 
 def _course_configs(
-    config: LabelConfig, course_rules: Mapping[str, Rule | str], courses: dict[str, list[_Run]]
+    config: LabelConfig,
+    course_rules: Mapping[str, Rule | str],
+    course_sequences: Mapping[str, str],
+    courses: dict[str, list[_Run]],
 ) -> dict[str, LabelConfig]:
-    unknown = sorted(set(course_rules) - set(courses))
-    if unknown:
-        raise LabelError(
-            f"--course-rule names course(s) {', '.join(unknown)} that no drive log has; "
-            f"courses: {', '.join(courses) or '(none)'}"
-        )
-    return {
-        course_id: dataclasses.replace(
-            config, rule=enum_choice(Rule, "rule", course_rules[course_id], error=LabelError)
-        )
-        if course_id in course_rules
-        else config
-        for course_id in courses
-    }
+    for flag, given in (("--course-rule", course_rules), ("--course-sequence", course_sequences)):
+        unknown = sorted(set(given) - set(courses))
+        if unknown:
+            raise LabelError(
+                f"{flag} names course(s) {', '.join(unknown)} that no drive log has; "
+                f"courses: {', '.join(courses) or '(none)'}"
+            )
+    configs = {}
+    for course_id in courses:
+        course_config = config
+        if course_id in course_rules:
+            rule = enum_choice(Rule, "rule", course_rules[course_id], error=LabelError)
+            course_config = dataclasses.replace(course_config, rule=rule)
+        if course_id in course_sequences:
+            course_config = dataclasses.replace(course_config, sequence=course_sequences[course_id])
+        configs[course_id] = course_config
+    return configs
 
 
 def _course_full_lock(
@@ -750,7 +763,11 @@ def _check_course(
     majority = majority_sequence(found_by_run)
     if majority is None:
         return None
-    if not majority.strict:
+    given = parse_sequence(config.sequence) if config.sequence else None
+    if given is not None:  # --course-sequence: the user's word, not the runs' majority
+        runs_giving = sum(found == given for found in found_by_run.values())
+        majority = Majority(sequence=given, runs=runs_giving, tie=False, total=len(found_by_run))
+    elif not majority.strict:
         distinct = len(set(found_by_run.values()))
         for run in usable:
             run.status = RunStatus.INCONSISTENT
@@ -781,9 +798,10 @@ def _check_course(
                 repairs.extend(alignment.repairs)
                 continue
         run.status = RunStatus.INCONSISTENT
+        whose = "given by --course-sequence, " if given is not None else ""
         run.reason = (
             f"sections {format_sequence(found)} disagree with the course's "
-            f"{format_sequence(majority.sequence)} ({majority.runs} of {len(usable)} runs)"
+            f"{format_sequence(majority.sequence)} ({whose}{majority.runs} of {len(usable)} runs)"
             + ("; --align found no repair within --align-max-frames" if config.align else "")
         )
         inconsistencies.append(Inconsistency(course_id, run.meta.run_id, majority.sequence, found))
@@ -804,6 +822,10 @@ def no_majority_message(
     if not config.align:
         tries.append("--align to repair short extra sections")
     tries.append(f"`drivelog plot course DATASET {course_id}` to see where the runs differ")
+    tries.append(
+        f"--course-sequence {course_id}=SEQ (e.g. {course_id}=S,R) to say which route the "
+        "course is when its runs take several"
+    )
     return (
         f"course {course_id}: no majority: its {n_runs} runs give {distinct} different "
         f"sequences (at most {most} the same, not more than half), so no run is ok and none is "

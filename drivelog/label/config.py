@@ -82,6 +82,11 @@ Course options (applied by `label_drives`, which sees all runs of a course):
 ``align``
     Repair runs whose section sequence disagrees with the course's majority by dropping or
     merging sections of at most ``align_max_frames`` frames (edit distance over directions).
+``sequence`` (per course: ``drivelog label --course-sequence COURSE=SEQ``)
+    The course's expected sequence of directions, as the user drove it (e.g. ``"S R"``), in
+    place of its runs' majority (docs/spec.md §2). For a recording whose runs take more than
+    one route, none of them more than half: runs that give another sequence are
+    ``inconsistent``, as with a majority. Empty (default): the majority.
 ``refine_ends``
     Move each section end by at most ``refine_window_frames`` to where its frames best match the
     same end in the course's other runs (mean absolute pixel difference at
@@ -98,6 +103,7 @@ from typing import TYPE_CHECKING, Any
 from drivelog.config_dict import enum_choice, typed_fields
 from drivelog.contracts.drive_log import STEERING_NORM_LIMIT
 from drivelog.errors import LabelError
+from drivelog.label.consistency import parse_sequence
 
 if TYPE_CHECKING:
     from collections.abc import Mapping
@@ -129,6 +135,7 @@ class LabelConfig:
     min_section_frames: int = 0  # absorb sections shorter than this (0 = off)
     align: bool = False  # repair runs that disagree with the course's majority sequence
     align_max_frames: int = 30  # longest section --align may drop or merge away, frames
+    sequence: str = ""  # the course's expected sequence, e.g. "S R" ("" = its runs' majority)
     refine_ends: bool = False  # move section ends to match the course's other runs (images)
     refine_window_frames: int = 10  # most a section end may move, frames
     refine_height: int = (
@@ -201,6 +208,11 @@ class LabelConfig:
                 f"refine size {self.refine_height}x{self.refine_width} must be at most 47x84 "
                 "(the model size of docs/spec.md §4)"
             )
+        if self.sequence:
+            try:
+                parse_sequence(self.sequence)
+            except ValueError as exc:
+                problems.append(f"sequence {self.sequence!r}: {exc}")
         if problems:
             raise LabelError("label parameters: " + "; ".join(problems))
 
@@ -215,6 +227,7 @@ class LabelConfig:
             "merge_gap_frames",
             "min_section_frames",
             "align",
+            "sequence",
             "refine_ends",
         )
         return tuple(n for n in names if getattr(self, n) != getattr(default, n))

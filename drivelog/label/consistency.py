@@ -37,6 +37,25 @@ def format_sequence(sequence: Sequence[Direction]) -> str:
     return " ".join(_LETTER[d] for d in sequence) or "(none)"
 
 
+def parse_sequence(text: str) -> Sequence_:
+    """A sequence written by a user: letters or words, e.g. ``"S R"``, ``"S,R"``, ``"SR"``,
+    ``"straight,right"``. Raises ValueError naming what it cannot read."""
+    words = {d.value: d for d in Direction}
+    letters = {letter: d for d, letter in _LETTER.items()}
+    out: list[Direction] = []
+    for token in text.replace(",", " ").split():
+        key = token.strip().lower()
+        if key in words:
+            out.append(words[key])
+        elif all(c.upper() in letters for c in key):
+            out.extend(letters[c.upper()] for c in key)
+        else:
+            raise ValueError(f"{token!r} is no direction: write S, L, R or straight, left, right")
+    if not out:
+        raise ValueError("the sequence is empty")
+    return tuple(out)
+
+
 def edit_distance(a: Sequence[Direction], b: Sequence[Direction]) -> int:
     """Levenshtein distance between two direction sequences."""
     previous = list(range(len(b) + 1))

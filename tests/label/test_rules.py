@@ -181,3 +181,55 @@ def test_majority_means_more_than_half() -> None:
     assert plurality is not None
     assert not plurality.strict
     assert majority_sequence({"r0": a}).strict  # type: ignore[union-attr]
+
+
+def test_course_sequence_says_which_route_a_course_is(tmp_path: Path) -> None:
+    """A recording whose runs take two routes, neither a majority: --course-sequence names the
+    route, so its runs are ok and the other route's are inconsistent (and stored with why)."""
+    for k, profile in enumerate((COURSE, NOISY, COURSE, NOISY)):
+        make_drive_log(
+            path=tmp_path / "drives" / f"c-r{k}.mcap",
+            steering_norm=steering_profile(profile),
+            course_id="c",
+            run_id=f"r{k}",
+            width=84,
+            height=47,
+        )
+    plain = label_drives([tmp_path / "drives"], tmp_path / "d0", LabelConfig())
+    assert plain.no_majority == ("c",)
+    [hint] = [w for w in plain.warnings if "no majority" in w]
+    assert "--course-sequence c=SEQ (e.g. c=S,R)" in hint
+    result = label_drives(
+        [tmp_path / "drives"], tmp_path / "ds", LabelConfig(), course_sequences={"c": "S,L,S,R,S"}
+    )
+    assert result.no_majority == ()
+    assert result.course_sequences == {"c": (S, L, S, R, S)}
+    status = {r.run_id: r.status for r in result.runs}
+    assert status == {
+        "r0": RunStatus.OK,
+        "r1": RunStatus.INCONSISTENT,
+        "r2": RunStatus.OK,
+        "r3": RunStatus.INCONSISTENT,
+    }
+    data = read_dataset(tmp_path / "ds")
+    reasons = data.drives.set_index("run_id").reason
+    assert reasons["r1"] == (
+        "sections S L S R S R S disagree with the course's S L S R S (given by "
+        "--course-sequence, 2 of 4 runs)"
+    )
+    assert data.info["courses"]["c"]["ok_runs"] == ["r0", "r2"]
+    assert course_label_config(data.info, "c").sequence == "S,L,S,R,S"
+    # the CLI: letters or words, stored in one form; a bad one is a one-line error
+    args = ["label", str(tmp_path / "drives"), "-o", str(tmp_path / "d2"), "-q"]
+    cli = runner.invoke(app, [*args, "--course-sequence", "c=straight left straight right S"])
+    assert cli.exit_code == 3, cli.output
+    assert course_label_config(read_dataset(tmp_path / "d2").info, "c").sequence == "S L S R S"
+    bad = runner.invoke(app, [*args, "--course-sequence", "c=S,Q"])
+    assert bad.exit_code == 1
+    assert "--course-sequence 'c=S,Q': 'Q' is no direction: write S, L, R" in bad.output
+    with pytest.raises(LabelError, match=r"--course-sequence names course\(s\) nope"):
+        label_drives(
+            [tmp_path / "drives"], tmp_path / "d3", LabelConfig(), course_sequences={"nope": "S"}
+        )
+    with pytest.raises(LabelError, match="sequence 'S X': 'X' is no direction"):
+        LabelConfig(sequence="S X")
