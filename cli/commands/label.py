@@ -191,6 +191,26 @@ def label(  # noqa: PLR0917 - typer maps every flag to an argument
         int,
         typer.Option(help="Longest section --align may drop or merge.", rich_help_panel=_COURSE),
     ] = _D.align_max_frames,
+    check_ends: Annotated[
+        bool,
+        typer.Option(
+            "--check-ends/--no-check-ends",
+            help=(
+                "Leave out of pairing a run whose section end lies elsewhere than the course's "
+                "other runs' (their images match its end more than --check-ends-frames from "
+                "their own ends): a pass that stopped short or was aborted. Reads the frames; "
+                "needs 3 ok runs a course."
+            ),
+            rich_help_panel=_COURSE,
+        ),
+    ] = _D.check_ends,
+    check_ends_frames: Annotated[
+        int,
+        typer.Option(
+            help="Most frames a run's end may lie from the others' ends (median).",
+            rich_help_panel=_COURSE,
+        ),
+    ] = _D.check_ends_frames,
     refine_ends: Annotated[
         bool,
         typer.Option(
@@ -238,6 +258,8 @@ def label(  # noqa: PLR0917 - typer maps every flag to an argument
         per_run,
         align=align,
         align_max_frames=align_max_frames,
+        check_ends=check_ends,
+        check_ends_frames=check_ends_frames,
         refine_ends=refine_ends,
         refine_window_frames=refine_window_frames,
         refine_height=refine_height,
@@ -318,6 +340,8 @@ def _print_summary(result: LabelResult) -> None:
         parts.append("auto calibration (full lock per course in the notes)")
     if config.align:
         parts.append(f"--align repaired {changes['align']} sections")
+    if config.check_ends:
+        parts.append(f"--check-ends left out {changes.get('check_ends', 0)} runs")
     if config.refine_ends:
         parts.append(f"--refine-ends moved {changes['refine_ends']} section ends")
     stdout.print(

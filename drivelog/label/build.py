@@ -51,6 +51,7 @@ from drivelog.label.consistency import (
     parse_sequence,
     sequence_of,
 )
+from drivelog.label.end_check import EndElsewhere
 from drivelog.label.heading import typical_throttle, window_frames
 from drivelog.label.overrides import (
     AppliedOverrides,
@@ -320,6 +321,7 @@ class _Labelling:
     no_majority: list[str] = field(default_factory=list)
     shifts: list[EndShift] = field(default_factory=list)
     summaries: list[RefineSummary] = field(default_factory=list)
+    end_offsets: dict[str, dict[str, list[int]]] = field(default_factory=dict)  # --check-ends
 
     @property
     def labelled(self) -> list[_Run]:
@@ -363,6 +365,8 @@ def label_drives(
     if overrides is not None:
         _apply_overrides(job, overrides)
     _check_courses(job)
+    if any(c.check_ends for c in job.configs.values()):
+        _check_ends(job, progress)
     if config.refine_ends:
         _refine_ends(job, progress)
     fps = _dataset_fps(job)
@@ -477,6 +481,60 @@ def _check_courses(job: _Labelling) -> None:
     job.warnings.extend(i.describe() for i in job.inconsistencies)
 
 
+def _check_ends(job: _Labelling, progress: Progress) -> None:
+    """``check_ends``: the ok runs of each course (three or more) whose section ends lie
+    elsewhere than the others' become ``inconsistent`` (`drivelog.label.end_check`)."""
+    from drivelog.io.drive_log import read_model_frames
+    from drivelog.label.end_check import MIN_RUNS, EndWindow, course_offsets, normalised
+
+    checked = {
+        c: [r for r in rs if r.status is RunStatus.OK]
+        for c, rs in job.courses.items()
+        if job.configs[c].check_ends
+    }
+    checked = {c: ok for c, ok in checked.items() if len(ok) >= MIN_RUNS}
+    found: list[EndElsewhere] = []
+    with progress.task("check section ends", total=sum(map(len, checked.values()))) as task:
+        for course_id, ok in checked.items():
+            config = job.configs[course_id]
+            search, n_sections = 3 * config.end_frames, len(ok[0].sections)
+            windows: list[list[EndWindow]] = [[] for _ in range(n_sections)]
+            for run in ok:
+                frames = normalised(
+                    read_model_frames(
+                        run.path, height=config.refine_height, width=config.refine_width
+                    )
+                )
+                for j, section in enumerate(run.sections):
+                    low = section.start + config.end_frames
+                    windows[j].append(EndWindow(frames, 0, section.stop, low))
+                task.advance()
+            flagged: dict[str, EndElsewhere] = {}
+            seen = job.end_offsets.setdefault(course_id, {r.meta.run_id: [] for r in ok})
+            for j in range(n_sections):
+                offsets = course_offsets(windows[j], end_frames=config.end_frames, search=search)
+                for run, offset in zip(ok, offsets, strict=True):
+                    seen[run.meta.run_id].append(offset)
+                    if abs(offset) > config.check_ends_frames and run.meta.run_id not in flagged:
+                        flagged[run.meta.run_id] = EndElsewhere(
+                            course_id,
+                            run.meta.run_id,
+                            j,
+                            str(run.sections[j].direction),
+                            offset,
+                            len(ok),
+                        )
+            for run in ok:
+                elsewhere = flagged.get(run.meta.run_id)
+                if elsewhere is None or run.hand_labelled:
+                    continue
+                run.status = RunStatus.INCONSISTENT
+                run.reason = elsewhere.reason()
+                job.warnings.append(f"{run.name}: {run.reason}; left out of pairing")
+                found.append(elsewhere)
+    job.changes["check_ends"] = len(found)
+
+
 def _refine_ends(job: _Labelling, progress: Progress) -> None:
     """``refine_ends``: the section ends of every course with two ok runs or more, refined
     against each other's steering."""
@@ -580,6 +638,7 @@ def _dataset_info(
                 job.summaries,
                 throttle_refs=job.throttle_refs,
                 no_majority=course_id in job.no_majority,
+                end_offsets=job.end_offsets.get(course_id),
             )
             for course_id, course_runs in courses.items()
         },
@@ -937,8 +996,10 @@ def _course_info(
     *,
     throttle_refs: dict[str, float],
     no_majority: bool,
+    end_offsets: dict[str, list[int]] | None,
 ) -> dict[str, Any]:
     refine = next((s.to_dict() for s in summaries if s.course_id == course_id), None)
+    checked = {} if end_offsets is None else {"end_offsets": end_offsets}  # --check-ends
     return {
         "sequence": [str(d) for d in sequences.get(course_id, ())],
         "majority": not no_majority,
@@ -952,6 +1013,7 @@ def _course_info(
         "full_lock_norm": full_locks.get(course_id),
         "throttle_reference": throttle_refs.get(course_id),
         "refine_ends": refine,
+        **checked,
     }
 
 

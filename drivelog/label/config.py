@@ -87,6 +87,11 @@ Course options (applied by `label_drives`, which sees all runs of a course):
     place of its runs' majority (docs/spec.md §2). For a recording whose runs take more than
     one route, none of them more than half: runs that give another sequence are
     ``inconsistent``, as with a majority. Empty (default): the majority.
+``check_ends``
+    Leave out (``inconsistent``) a run whose section end lies elsewhere than the course's other
+    runs': the median, over them, of where their frames best match its end window is more than
+    ``check_ends_frames`` from their own ends (`drivelog.label.end_check`; a course of three ok
+    runs or more). For a recording whose passes stop short or were aborted.
 ``refine_ends``
     Move each section end by at most ``refine_window_frames`` to where its frames best match the
     same end in the course's other runs (mean absolute pixel difference at
@@ -136,6 +141,8 @@ class LabelConfig:
     align: bool = False  # repair runs that disagree with the course's majority sequence
     align_max_frames: int = 30  # longest section --align may drop or merge away, frames
     sequence: str = ""  # the course's expected sequence, e.g. "S R" ("" = its runs' majority)
+    check_ends: bool = False  # leave out runs whose ends lie elsewhere than the others' (images)
+    check_ends_frames: int = 20  # most a run's end may lie from the others' ends, frames
     refine_ends: bool = False  # move section ends to match the course's other runs (images)
     refine_window_frames: int = 10  # most a section end may move, frames
     refine_height: int = (
@@ -192,6 +199,7 @@ class LabelConfig:
             "merge_gap_frames",
             "min_section_frames",
             "align_max_frames",
+            "check_ends_frames",
             "refine_window_frames",
         )
         problems.extend(
@@ -228,6 +236,7 @@ class LabelConfig:
             "min_section_frames",
             "align",
             "sequence",
+            "check_ends",
             "refine_ends",
         )
         return tuple(n for n in names if getattr(self, n) != getattr(default, n))
