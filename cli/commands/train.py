@@ -254,6 +254,15 @@ def train_mcn_command(  # noqa: PLR0917 - typer maps every flag to an argument
             rich_help_panel=TRAINING_PANEL,
         ),
     ] = None,
+    val_held_out_runs: Annotated[
+        bool,
+        typer.Option(
+            help="Without --val-pairs, on a dataset whose pairs hold out whole runs (`drivelog "
+            "pairs build --split run`): take the one-shot score on pairs of those runs at each "
+            "validation (val_oneshot) and choose best.pt by it.",
+            rich_help_panel=TRAINING_PANEL,
+        ),
+    ] = _D.val_held_out_runs,
     val_every_steps: Annotated[
         int | None,
         typer.Option(
@@ -338,6 +347,7 @@ def train_mcn_command(  # noqa: PLR0917 - typer maps every flag to an argument
         keep_freed_memory=keep_freed_memory,
         calibrate_threshold=calibrate_threshold,
         val_pairs=None if val_pairs is None else str(val_pairs),
+        val_held_out_runs=val_held_out_runs,
         val_every_steps=val_every_steps,
         resume=resume,
     )

@@ -77,6 +77,12 @@ class TrainConfig:
     being trained, its mean logged as ``val_oneshot`` in metrics.jsonl, and ``best.pt`` is the
     checkpoint with the highest mean (ties: the lower validation loss). Runs are cut by the
     dataset's label rule for their course. None: best.pt by validation loss, as the paper."""
+    val_held_out_runs: bool = True
+    """Without ``val_pairs``, where the pair shards hold out whole runs (`drivelog pairs build
+    --split run`): take the one-shot score on pairs of those runs
+    (`drivelog.train.oneshot_val.held_out_run_pairs`) at every validation point, as with
+    ``val_pairs``, and choose ``best.pt`` by it. Off: best.pt by validation loss. Other
+    splits hold out no whole run, so it does nothing there."""
     val_every_steps: int | None = None
     """Also validate (and write last.pt, and best.pt when better) every this many optimizer
     steps, not only at each epoch's end (None = at epoch ends only)."""

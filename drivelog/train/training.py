@@ -78,6 +78,7 @@ from drivelog.train.views import view_rng
 
 if TYPE_CHECKING:
     from drivelog.evaluate.sections import SectionsLike
+    from drivelog.evaluate.table import EvalPair
     from drivelog.io.shards import PairBatch
     from drivelog.model.mcn import MCN
     from drivelog.train.distributed import World
@@ -133,6 +134,11 @@ def train_mcn(
     if model_config.head == "classifier":
         classes = _dataset_classes(Path(dataset_root))
     world = world_from_env()
+    held_out: list[EvalPair] = []
+    if config.val_pairs is None and config.val_held_out_runs:
+        from drivelog.train.oneshot_val import held_out_run_pairs
+
+        held_out = held_out_run_pairs(Path(dataset_root))
     return train_on_batches(
         train,
         val if val.num_batches else None,
@@ -142,8 +148,11 @@ def train_mcn(
         classes=classes,
         steps_per_epoch=rank_steps(train.num_batches, config.sections_per_step, world.world_size),
         dataset=dataset_identity(Path(dataset_root)),
-        sections=SectionSource.from_dataset(Path(dataset_root)) if config.val_pairs else None,
+        sections=SectionSource.from_dataset(Path(dataset_root))
+        if config.val_pairs or held_out
+        else None,
         world=world,
+        held_out=held_out,
     )
 
 
@@ -191,6 +200,7 @@ def train_on_batches(
     dataset: dict[str, Any] | None = None,
     sections: SectionsLike = None,
     world: World | None = None,
+    held_out: Sequence[EvalPair] = (),
 ) -> TrainResult:
     """The training loop over any source of `PairBatch`es (see the module docstring).
 
@@ -203,6 +213,9 @@ def train_on_batches(
     process): ``train`` must then read batches by index (`PairReader`,
     `drivelog.train.pair_dataset.PairBatches`); each rank trains on its share, rank 0 alone
     validates and writes ``out_dir``.
+
+    ``held_out``: one-shot validation pairs to use where ``config.val_pairs`` is None (`train_mcn`
+    gives those of the runs a ``--split run`` dataset holds out).
     """
     from drivelog.train.distributed import SINGLE, session
 
@@ -220,7 +233,7 @@ def train_on_batches(
             return _train_on_batches(
                 train, val, Path(out_dir), config, progress=progress, classes=classes,
                 steps_per_epoch=steps_per_epoch, dataset=dataset, sections=sections,
-                world=world,
+                world=world, held_out=held_out,
             )  # fmt: skip
         with hold_folder(Path(out_dir), on_wait=progress.log):
             return _train_on_batches(
@@ -234,6 +247,7 @@ def train_on_batches(
                 dataset=dataset,
                 sections=sections,
                 world=world,
+                held_out=held_out,
             )
 
 
@@ -249,6 +263,7 @@ def _train_on_batches(
     dataset: dict[str, Any] | None,
     sections: SectionsLike,
     world: World,
+    held_out: Sequence[EvalPair],
 ) -> TrainResult:
     import torch
 
@@ -301,6 +316,16 @@ def _train_on_batches(
 
         oneshot = OneShotValidation.load(
             Path(config.val_pairs), sections=sections, model=model_config
+        )
+    elif held_out and world.main:
+        from drivelog.train.oneshot_val import OneShotValidation
+
+        oneshot = OneShotValidation.from_pairs(
+            held_out, sections=sections, model=model_config, what="held-out runs"
+        )
+        progress.log(
+            f"one-shot validation on {len(held_out)} pair(s) of the runs the pair split holds "
+            f"out: {', '.join(p.label for p in held_out)}; best.pt by its mean"
         )
     model = build_model(model_config, seed=config.seed).to(device)
     if config.channels_last:

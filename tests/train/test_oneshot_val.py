@@ -114,3 +114,53 @@ def test_an_empty_pairs_file_is_a_one_line_error(data: tuple[Path, Path], tmp_pa
     empty.write_text("")
     with pytest.raises(TrainError, match=r"--val-pairs: .*none.toml: no \[\[pair\]\] tables"):
         train_mcn(dataset, tmp_path / "run", _config(max_steps=1, val_pairs=str(empty)))
+
+
+@pytest.fixture(scope="module")
+def run_split(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A dataset of 4 runs of one course whose pairs hold out two whole runs (--split run)."""
+    root = tmp_path_factory.mktemp("run-split")
+    course_runs(root / "drives", SECTIONS, runs=4)
+    dataset = root / "dataset"
+    label_drives([root / "drives"], dataset, LabelConfig())
+    config = PairsConfig(height=HEIGHT, width=WIDTH, augment=(), split="run", val_fraction=0.5)
+    build_pairs(dataset, config)
+    return dataset
+
+
+def test_held_out_run_pairs_are_the_runs_the_split_holds_out(
+    run_split: Path, data: tuple[Path, Path], tmp_path: Path
+) -> None:
+    from drivelog.io.shards import read_pairs_manifest
+    from drivelog.train.oneshot_val import held_out_run_pairs
+
+    [(course, held)] = read_pairs_manifest(run_split).data["split"]["val_runs"].items()
+    assert len(held) == 2
+    pairs = held_out_run_pairs(run_split)
+    a, b = sorted(held)
+    assert [p.name for p in pairs] == [f"{course}:{a}->{b}", f"{course}:{b}->{a}"]
+    assert pairs[0].teach == (run_split.parent / "drives" / f"{a}.mcap").resolve()
+    assert held_out_run_pairs(run_split, max_pairs=1) == pairs[:1]
+    # a random split holds out no whole run: nothing to pair
+    assert held_out_run_pairs(data[0]) == []
+    # one held-out run: taught on the first training run, repeated on the held-out one
+    one = tmp_path / "one"
+    label_drives([run_split.parent / "drives"], one, LabelConfig())
+    build_pairs(
+        one, PairsConfig(height=HEIGHT, width=WIDTH, augment=(), split="run", val_fraction=0.25)
+    )
+    [(course, [held_one])] = read_pairs_manifest(one).data["split"]["val_runs"].items()
+    first_trained = min({"run0", "run1", "run2", "run3"} - {held_one})
+    assert [p.name for p in held_out_run_pairs(one)] == [f"{course}:{first_trained}->{held_one}"]
+
+
+@pytest.mark.slow
+def test_a_run_split_validates_by_one_shot_score_by_default(
+    run_split: Path, tmp_path: Path
+) -> None:
+    result = train_mcn(run_split, tmp_path / "run", _config(max_steps=4, val_every_steps=2))
+    scores = [m.val_oneshot for m in result.epochs]
+    assert len(scores) == 2
+    assert all(s is not None and 0.0 <= s <= 1.0 for s in scores)
+    plain = train_mcn(run_split, tmp_path / "plain", _config(max_steps=2, val_held_out_runs=False))
+    assert [m.val_oneshot for m in plain.epochs] == [None]
