@@ -500,19 +500,16 @@ def _check_ends(job: _Labelling, progress: Progress) -> None:
             search, n_sections = 3 * config.end_frames, len(ok[0].sections)
             windows: list[list[EndWindow]] = [[] for _ in range(n_sections)]
             for run in ok:
-                frames = normalised(
-                    read_model_frames(
-                        run.path, height=config.refine_height, width=config.refine_width
-                    )
-                )
+                size = {"height": config.refine_height, "width": config.refine_width}
+                frames = normalised(read_model_frames(run.path, **size))
                 for j, section in enumerate(run.sections):
                     low = section.start + config.end_frames
                     windows[j].append(EndWindow(frames, 0, section.stop, low))
                 task.advance()
             flagged: dict[str, EndElsewhere] = {}
             seen = job.end_offsets.setdefault(course_id, {r.meta.run_id: [] for r in ok})
-            for j in range(n_sections):
-                offsets = course_offsets(windows[j], end_frames=config.end_frames, search=search)
+            for j, boundary in enumerate(windows):
+                offsets = course_offsets(boundary, end_frames=config.end_frames, search=search)
                 for run, offset in zip(ok, offsets, strict=True):
                     seen[run.meta.run_id].append(offset)
                     if abs(offset) > config.check_ends_frames and run.meta.run_id not in flagged:

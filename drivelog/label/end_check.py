@@ -2,26 +2,32 @@
 
 The steering says where a section ends, not where the car is. A run of the right sequence can
 still stop short of the course's end (a Donkey tub whose recorder stopped while the car was mid
-sweep, or a pass aborted at an obstacle), or start its first straight elsewhere. Such a run is no
-repeat of the course: taught, its memory ends at a place the other runs pass through early;
-repeated, its ends come before the taught ones. On hzy/mycar/data_3 (16 passes that all label
-S R), two passes are such runs, and every detector fails every pair that holds one of them.
+sweep, or a pass aborted at an obstacle) or turn far from where the others turn. Such a run is
+no repeat of the course: taught, its memory ends at a place the other runs pass through early;
+repeated, its ends come before (or after) the taught ones. On hzy/mycar/data_3 (16 passes that
+all label S R) two passes stop 24 and 26 frames short, and every detector fails every pair that
+holds one of them.
 
-For one boundary (the stop of section j, the run's last frame included) of every ok run r of a
-course, and every other ok run s:
+Every section end is checked, the run's last frame included. A run's window at an end is its
+``end_frames`` frames before it, grey at ``refine`` size, each frame normalised to zero mean and
+unit deviation (light changes little). For a run r and another run s of the course:
 
-1. r's end window: its last ``end_frames`` frames of section j, grey at ``refine`` size, each
-   frame normalised to zero mean and unit deviation (light changes little);
-2. the end e of s, within ``search`` frames of s's own end (and inside s's section j), whose
-   window best matches r's (least mean absolute difference): the offset o_rs = e - end_s.
+- where s sees r's window: the end in s, within ``search`` frames of s's own end and inside s's
+  section, whose window best matches r's (least mean absolute difference), as an offset from
+  s's end (`best_match`);
+- and where r sees s's window, the other way round.
 
-r's offset at the boundary is the median of o_rs over the other runs: where the course's runs
-see r's end, in their frames from their own ends. Ends that wander with the driver's hands stay
-within a few frames (-10..+6 on data_3); a run that stops short sits 20 or more before. A run
-whose offset exceeds ``check_ends_frames`` (default the section end, 15 frames) at any boundary
-is ``inconsistent``. A course needs three ok runs (with two, neither can be told the odd one).
+r's offset at the end is one of the two medians over the other runs (the second negated): the
+first finds a run that stops short (its end lies in the others' frames before their end), the
+second one that goes on further (the others' end lies in its frames, before its own). A window
+that is not in the other run at all matches badly wherever it is put, so the median whose
+matches are closer is taken. Ends that wander with the driver's hands stay within -12..+19
+frames on data_3 and -14..+12 on the simulator's laps; a run beyond ``check_ends_frames`` (20) at
+any end is ``inconsistent``. A course needs three ok runs (with two, neither can be told the odd
+one). Starts are not checked: on the simulator's laps, cut where a lap crosses the start line,
+the first frames match as loosely as -18..+11.
 
-Pure over arrays: the frames around each boundary per run (`EndWindow`).
+Pure over arrays: the frames of each run (`EndWindow`).
 """
 
 from __future__ import annotations
@@ -64,13 +70,16 @@ class EndWindow:
         return self.features[first : first + end_frames]
 
 
-def end_offset(r: EndWindow, s: EndWindow, *, end_frames: int, search: int) -> int | None:
-    """Where ``s``'s frames best match ``r``'s end window: the end's offset from ``s.end``, within
-    ``+-search`` (ties: the smallest shift). None when neither window fits in its clip."""
+def best_match(
+    r: EndWindow, s: EndWindow, *, end_frames: int, search: int
+) -> tuple[int, float] | None:
+    """Where ``s``'s frames best match ``r``'s window: (the anchor's offset from ``s.end`` within
+    ``+-search``, the mean absolute difference there). Ties go to the smallest shift. None when
+    neither window fits in its run."""
     target = r.window(r.end, end_frames)
     if target is None:
         return None
-    best, best_distance = None, float("inf")
+    best: tuple[int, float] | None = None
     for shift in sorted(range(-search, search + 1), key=abs):
         if s.end + shift < s.low:
             continue
@@ -78,22 +87,39 @@ def end_offset(r: EndWindow, s: EndWindow, *, end_frames: int, search: int) -> i
         if candidate is None:
             continue
         distance = float(np.abs(candidate - target).mean())
-        if distance < best_distance:
-            best, best_distance = shift, distance
+        if best is None or distance < best[1]:
+            best = (shift, distance)
     return best
 
 
+def end_offset(r: EndWindow, s: EndWindow, *, end_frames: int, search: int) -> int | None:
+    """`best_match`'s offset alone."""
+    match = best_match(r, s, end_frames=end_frames, search=search)
+    return None if match is None else match[0]
+
+
 def course_offsets(windows: Sequence[EndWindow], *, end_frames: int, search: int) -> list[int]:
-    """Every run's offset at one boundary: the median over the other runs of `end_offset`
-    (rounded to a frame; 0 where no window fits)."""
+    """Every run's offset at one boundary, in frames (negative: before the others'), rounded.
+
+    Two medians over the other runs: where they see its window (`best_match` of it in each) and,
+    negated, where it sees theirs. A window that is not in the other run (its end lies past the
+    other's frames) matches badly anywhere, so the median whose matches are closer (the lower
+    median distance) is the one taken. 0 where no window fits."""
+
+    def median(values: list[float]) -> float:
+        return float(np.median(values)) if values else float("inf")
+
     out = []
     for i, r in enumerate(windows):
-        found = [
-            o
-            for k, s in enumerate(windows)
-            if k != i and (o := end_offset(r, s, end_frames=end_frames, search=search)) is not None
-        ]
-        out.append(int(np.round(np.median(found))) if found else 0)
+        others = [s for k, s in enumerate(windows) if k != i]
+        seen = [m for s in others if (m := best_match(r, s, end_frames=end_frames, search=search))]
+        sees = [m for s in others if (m := best_match(s, r, end_frames=end_frames, search=search))]
+        if not seen and not sees:
+            out.append(0)
+            continue
+        use_seen = median([d for _, d in seen]) <= median([d for _, d in sees])
+        offsets = [o for o, _ in seen] if use_seen else [-o for o, _ in sees]
+        out.append(int(np.round(np.median(offsets))))
     return out
 
 
@@ -105,13 +131,14 @@ class EndElsewhere:
     run_id: str
     section_index: int
     direction: str
-    offset_frames: int  # median over the other runs: where they see this run's end
+    offset_frames: int  # `course_offsets`: negative, before the others'
     runs: int  # ok runs compared
 
     def reason(self) -> str:
         where = "before" if self.offset_frames < 0 else "after"
+        goes = "stops short" if self.offset_frames < 0 else "goes on further"
         return (
-            f"section {self.section_index} ({self.direction}) ends where the course's other "
-            f"{self.runs - 1} runs are {abs(self.offset_frames)} frames {where} their end (median; "
-            "--check-ends): it stops short or goes on elsewhere, so it is no repeat of the course"
+            f"section {self.section_index} ({self.direction}) ends {abs(self.offset_frames)} "
+            f"frames {where} where the course's other {self.runs - 1} runs end, so it {goes} "
+            "(median; --check-ends): it is no repeat of the course"
         )

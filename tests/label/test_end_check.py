@@ -49,8 +49,11 @@ def test_end_offset_finds_where_another_run_sees_the_end() -> None:
 
 def test_course_offsets_single_out_the_odd_run() -> None:
     windows = [EndWindow(normalised(_place_frames(100, k)), 0, 100, 15) for k in range(3)]
-    windows.append(EndWindow(normalised(_place_frames(70, 9)), 0, 70, 15))
-    assert course_offsets(windows, end_frames=15, search=45) == [0, 0, 0, -30]
+    short = EndWindow(normalised(_place_frames(70, 9)), 0, 70, 15)  # stops 30 places short
+    assert course_offsets([*windows, short], end_frames=15, search=45) == [0, 0, 0, -30]
+    # one that goes on 25 places further: the others' end lies in its frames, 25 before its own
+    longer = EndWindow(normalised(_place_frames(125, 8)), 0, 125, 15)
+    assert course_offsets([*windows, longer], end_frames=15, search=45) == [0, 0, 0, 25]
 
 
 @pytest.fixture(scope="module")
@@ -81,8 +84,9 @@ def test_a_pass_that_stops_short_is_left_out(passes: Path, tmp_path: Path) -> No
     assert [status[f"s-l0{k}"] for k in range(3)] == [RunStatus.OK] * 3
     data = read_dataset(tmp_path / "checked")
     reason = data.drives.set_index("run_id").reason["s-l03"]
-    assert reason.startswith(
-        "section 1 (right) ends where the course's other 3 runs are 26 frames before their end"
+    assert reason == (
+        "section 1 (right) ends 26 frames before where the course's other 3 runs end, so it "
+        "stops short (median; --check-ends): it is no repeat of the course"
     )
     assert any(w.startswith("course room run s-l03: section 1 (right)") for w in checked.warnings)
     offsets = data.info["courses"]["room"]["end_offsets"]
