@@ -31,8 +31,14 @@ while the car was carried back, e.g. mycar/data_3 of github.com/1506775595hzy/do
 passes of one course, a straight then a right-hand sweep; its mycar/data is no such recording:
 the recorder paused within passes too, and its pieces run 1 to 295 frames), cut into passes at
 its time gaps (`drivelog ingest --split-gap`, ``--real-gap-s``; see bench/real_laps.py), labelled
-by the heading rule, every ordered pair of its first ``--real-passes`` ok passes, with the same
-detectors (never trained on it).
+by the heading rule with ``--check-ends`` (passes that stop short are no repeats; off with
+``--no-real-check-ends``), every ordered pair of its first ``--real-passes`` ok passes, with the
+same detectors. ``--real-train N`` also trains on the N ok passes after the tested ones (so (c)
+becomes held-out passes of a trained real course) and validates on the two after those.
+``--real-unseen TUB`` adds (d): a real recording of another course, never trained on (e.g.
+mycar/data_2 of the same repository, another room: its passes take several routes and none has
+a majority, so ``--real-unseen-sequence S,R`` names the route, `drivelog label
+--course-sequence`).
 
 Prints ONE table: per split and detector, mean, median and pairs passing (every section passed,
 docs/spec.md §8; a pass can score under 0.5 when its sections pass with low accuracies). The same
@@ -160,6 +166,17 @@ def split_by_run(laps: Path, dest: Path, run_prefix: str) -> Path:
     return dest
 
 
+def link_runs(folder: Path, dest: Path, runs: dict[str, list[str]]) -> Path:
+    """A folder of links to the runs ``runs`` (course -> run ids) of ``folder``."""
+    for course, ids in runs.items():
+        for run_id in ids:
+            target = dest / course / f"{run_id}.mcap"
+            target.parent.mkdir(parents=True, exist_ok=True)
+            if not target.exists():
+                target.symlink_to((folder / course / f"{run_id}.mcap").resolve())
+    return dest
+
+
 def role(detector: str) -> str:
     """What a detector row of the table stands for."""
     base, _, gate = detector.partition(" (")
@@ -212,6 +229,28 @@ def main() -> None:
     parser.add_argument(
         "--real-gap-s", type=float, default=1.5, help="time gap that starts a real pass"
     )
+    parser.add_argument(
+        "--real-train",
+        type=int,
+        default=0,
+        help="train on the N ok real passes after the tested ones as well (a trained real "
+        "course; its next two ok passes join --val-pairs)",
+    )
+    parser.add_argument(
+        "--real-unseen", type=Path, help="a real recording of another course, never trained on"
+    )
+    parser.add_argument(
+        "--real-unseen-sequence",
+        help="the route --real-unseen's passes were driven as (e.g. S,R: `drivelog label "
+        "--course-sequence`), where its passes take several and none has a majority",
+    )
+    parser.add_argument(
+        "--real-check-ends",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="label the real passes with `drivelog label --check-ends` (passes that stop short "
+        "are no repeats of the course and are left out)",
+    )
     parser.add_argument("--work", type=Path, help="output folder (default: a new temp folder)")
     parser.add_argument("--seed", type=int, default=0, help="simulation and training seed")
     parser.add_argument("--courses", type=int, help="trained courses (default 3, quick 2)")
@@ -248,33 +287,60 @@ def main() -> None:
     held_dir = split_by_run(laps_train, work / "held-laps", "r1")
     val_dir = split_by_run(laps_train, work / "val-laps", "r2")
 
-    ds = work / "dataset"
-    run(["label", str(train_dir), "-o", str(ds), "--rule", "heading", "-q"], log)
-    run(["pairs", "build", str(ds), "-q", *shlex.split(args.pairs_args)], log)
     splits: dict[str, tuple[Path, Path]] = {
         "held-out laps": (held_dir, work / "label-held"),
         "unseen courses": (laps_unseen, work / "label-unseen"),
     }
-    if args.real:
-        real = work / "real"
-        run(["ingest", str(args.real), "-o", str(real / "passes"), "--course", "real",
+    real_train: dict[str, list[str]] = {}  # real passes trained on (--real-train)
+    real_val: dict[str, list[str]] = {}  # and the two after them, for --val-pairs
+    recordings = (
+        ("real laps", args.real, "real"),
+        ("real, never trained", args.real_unseen, "real-unseen"),
+    )
+    for name, tub, course in recordings:
+        if tub is None:
+            continue
+        real = work / course
+        run(["ingest", str(tub), "-o", str(real / "passes"), "--course", course,
              "--run", "pass", "--split-gap", str(args.real_gap_s), "--overwrite", "-q"],
             log)  # fmt: skip
-        splits["real laps"] = (real / "passes", real / "label")
+        splits[name] = (real / "passes", real / "label")
     pairs: list[dict[str, str]] = []
     for split, (folder, labelled) in splits.items():
-        run(["label", str(folder), "-o", str(labelled), "--rule", "heading", "-q"], log)
+        label_args = ["--check-ends"] if split.startswith("real") and args.real_check_ends else []
+        if split == "real, never trained" and args.real_unseen_sequence:
+            label_args += ["--course-sequence", f"real-unseen={args.real_unseen_sequence}"]
+        run(["label", str(folder), "-o", str(labelled), "--rule", "heading", "-q", *label_args],
+            log)  # fmt: skip
         laps = ok_laps(labelled)
-        if split == "real laps":  # a long recording: its first --real-passes ok passes
+        if split == "real laps":  # a long recording: its first --real-passes ok passes are
+            # tested, the next --real-train trained on and the two after those validate
+            rest = {c: r[args.real_passes :] for c, r in laps.items()}
+            real_train = {c: r[: args.real_train] for c, r in rest.items() if args.real_train}
+            real_val = {c: r[args.real_train : args.real_train + 2] for c, r in rest.items()}
+            laps = {c: r[: args.real_passes] for c, r in laps.items()}
+        elif split.startswith("real"):
             laps = {c: r[: args.real_passes] for c, r in laps.items()}
         pairs += ordered_pairs(folder, laps, split)
+
+    ds = work / "dataset"
+    trained = [str(train_dir)]
+    if real_train:
+        real_folder = splits["real laps"][0]
+        trained.append(str(link_runs(real_folder, work / "train-real", real_train)))
+    run(["label", *trained, "-o", str(ds), "--rule", "heading", "-q"], log)
+    run(["pairs", "build", str(ds), "-q", *shlex.split(args.pairs_args)], log)
 
     mcn = work / "mcn"
     members = ["--members", str(args.members)] if args.members > 1 else []
     if args.val_oneshot:  # validation laps: the first two ok laps of session r2 of each course
         run(["label", str(val_dir), "-o", str(work / "label-val"), "--rule", "heading", "-q"], log)
         val_laps = {c: r[:2] for c, r in ok_laps(work / "label-val").items()}
-        write_pairs(work / "val-pairs.toml", ordered_pairs(val_dir, val_laps, "val"))
+        val_pairs = ordered_pairs(val_dir, val_laps, "val")
+        if real_train:  # a trained real course validates on two of its passes trained on not
+            real_val = {c: r for c, r in real_val.items() if len(r) == 2}
+            val_pairs += ordered_pairs(splits["real laps"][0], real_val, "val")
+        write_pairs(work / "val-pairs.toml", val_pairs)
         every = max(1, steps // 6)
         members += ["--val-pairs", str(work / "val-pairs.toml"), "--val-every-steps", str(every)]
     common = ["--max-steps", str(steps), "--seed", str(args.seed), "--val-batches", "30", "-q"]
@@ -307,7 +373,9 @@ def main() -> None:
         f"trained: {courses} office courses x {n_laps} laps (session r0), {steps} steps"
         f"{', best.pt by one-shot score on session r2' if args.val_oneshot else ''}; "
         f"held out: session r1 of those courses; unseen: {unseen} lab courses"
-    )
+        + (f"; real: {args.real_train} passes trained on, the next two validate"
+           if real_train else "")
+    )  # fmt: skip
     print()
     print(table(results, split_of, list(splits), detectors))
     (work / "commands.txt").write_text("\n".join(log) + "\n")
