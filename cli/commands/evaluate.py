@@ -104,7 +104,7 @@ _METRIC = "The metric (docs/spec.md §8; the defaults are the paper's)"
 # checks that they agree).
 METRIC_DEFAULTS = {"end_frames": 15, "buffer_frames": 15, "trigger_frames": 5}
 GATE_OPEN_FRAMES = (
-    30  # GateConfig().open_frames (drivelog.evaluate.progress_gate), kept import-free
+    20  # GateConfig().open_frames (drivelog.evaluate.progress_gate), kept import-free
 )
 
 DatasetOption = Annotated[

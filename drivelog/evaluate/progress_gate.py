@@ -41,11 +41,16 @@ PROGRESS_FEATURES: Final = "seqslam-grey-32x16-patch8"  # what `progress_feature
 class GateConfig:
     """The progress gate's parameters (stored in the memory; the defaults are the recipe's)."""
 
-    open_frames: int = 30
-    """The gate opens when the aligned position is within this many taught frames of the end:
-    the metric's end and buffer (15 + 15 frames, docs/spec.md §8), where a trigger starts to count
-    as on time. Measured on the small-car simulator (never-trained lab course, 6 pairs): 40 gave
-    0.43 and 3 of 6 passing, 30 gave 0.56 and 5 of 6; held-out laps 0.945 either way."""
+    open_frames: int = 20
+    """The gate opens when the aligned position is within this many taught frames of the end: the
+    section end (15 frames, docs/spec.md §8) and the 5 frames a trigger takes, so the earliest
+    switch falls where the metric's end window starts, with the alignment's error on either side.
+    Measured with `bench/oneshot_laps.py --quick --unseen 4` (one MCN trained on the simulator
+    only; MCN + gate, pairs passing) at 15 / 20 / 25 / 30 frames: held-out laps 12 of 12 at each
+    (mean 0.935 / 0.944 / 0.944 / 0.945); 4 never-trained courses 21 / 22 / 23 / 19 of 24 (mean
+    0.81 / 0.86 / 0.84 / 0.69); real passes of hzy/mycar/data_3 52 / 52 / 49 / 49 of 56 (mean
+    0.88 / 0.93 / 0.89 / 0.89); real passes of mycar/data_2, never trained, 27 / 29 / 27 / 19 of
+    56 (mean 0.45 / 0.45 / 0.45 / 0.29). An earlier measurement had 40 below 30."""
     start_slack: int = 10
     """The alignment may begin on any of the taught section's first frames up to this one (a
     switch a little late starts the next section a little in)."""

@@ -64,7 +64,7 @@ def test_teach_reports_each_ends_distinctiveness_and_the_gate(
     args = ["teach", str(runs[0]), "-o", str(out), "--model", str(seqslam_json), "-q"]
     result = runner.invoke(app, args)
     assert result.exit_code == 0, result.output
-    assert "progress gate: opens 30 taught frames before each section's end" in result.output
+    assert "progress gate: opens 20 taught frames before each section's end" in result.output
     assert "distinctiveness by seqslam" in result.output
     memory = read_memory(out)
     report = memory.meta["distinctiveness"]
@@ -72,7 +72,7 @@ def test_teach_reports_each_ends_distinctiveness_and_the_gate(
     assert len(report["sections"]) == 3
     assert all(isinstance(row["distinct"], bool) for row in report["sections"])
     assert memory.gate is not None
-    assert memory.gate["open_frames"] == 30
+    assert memory.gate["open_frames"] == 20
     plain = tmp_path / "plain.npz"
     result = runner.invoke(app, ["teach", str(runs[0]), "-o", str(plain), "--no-gate", "-q"])
     assert result.exit_code == 0, result.output

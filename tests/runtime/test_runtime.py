@@ -169,8 +169,9 @@ def test_with_a_tight_progress_gate_both_navigators_and_the_replay_switch_at_the
         load_repeat_run(course.repeat, height=16, width=24),
     ).closed_loop
     assert [s.switch_frame for s in replay.switches if s.switch_frame is not None] == _switches(got)
+    plain = tmp_path / "plain.npz"
+    write_memory(plain, build_memory(course.teach, height=16, width=24, gate=None))
     ungated = _drive(
-        RuntimeNavigator.from_files(course.memory_path, export_dir, threads=1),
-        course.repeat_frames,
+        RuntimeNavigator.from_files(plain, export_dir, threads=1), course.repeat_frames
     )
     assert _switches(ungated) != _switches(got)  # the gate moved the switches
