@@ -15,6 +15,7 @@ from ..options import Quiet
 
 if TYPE_CHECKING:
     from drivelog.evaluate.one_shot import EvalResult
+    from drivelog.evaluate.progress_gate import GateConfig, TeachGate
     from drivelog.evaluate.table import EvalTable
     from drivelog.io.memory import Memory
     from drivelog.train.study import StudyResult
@@ -103,8 +104,9 @@ _METRIC = "The metric (docs/spec.md §8; the defaults are the paper's)"
 # `MetricConfig`'s defaults, written out so `drivelog --help` need not import numpy (a test
 # checks that they agree).
 METRIC_DEFAULTS = {"end_frames": 15, "buffer_frames": 15, "trigger_frames": 5}
-GATE_OPEN_FRAMES = (
-    20  # GateConfig().open_frames (drivelog.evaluate.progress_gate), kept import-free
+GATE_OPEN_HELP = (
+    "(default: one second of the teach drive, 30 frames at 30 fps and 20 at 20 fps: "
+    "drivelog.evaluate.progress_gate.OPEN_SECONDS)"
 )
 
 DatasetOption = Annotated[
@@ -158,13 +160,16 @@ def teach(  # noqa: PLR0917 - typer maps every flag to an argument
         ),
     ] = True,
     gate_open_frames: Annotated[
-        int,
-        typer.Option(help="The gate opens within N taught frames of a section's end.", min=0),
-    ] = GATE_OPEN_FRAMES,
+        int | None,
+        typer.Option(
+            help=f"The gate opens within N taught frames of a section's end {GATE_OPEN_HELP}.",
+            min=0,
+            show_default=False,
+        ),
+    ] = None,
     label: LabelConfig | None = None,
     quiet: Quiet = False,
 ) -> None:
-    from drivelog.evaluate.progress_gate import GateConfig
     from drivelog.evaluate.sections import section_source
     from drivelog.evaluate.teach import dataset_channels, dataset_frame_size, teach_memory
 
@@ -189,11 +194,18 @@ def teach(  # noqa: PLR0917 - typer maps every flag to an argument
         width=width or size[1],
         channels=channels,
         channels_of=f"the dataset {dataset} (the frames its models train on)",
-        gate=GateConfig(open_frames=gate_open_frames) if gate else None,
+        gate=_teach_gate(gate_open_frames) if gate else None,
         scorer=scorer,
         progress=RichProgress(quiet=quiet),
     )
     _print_memory(memory, output)
+
+
+def _teach_gate(open_frames: int | None) -> GateConfig | TeachGate:
+    """``--gate-open-frames N``: that many frames; not given: one second of the teach drive."""
+    from drivelog.evaluate.progress_gate import GateConfig, TeachGate
+
+    return TeachGate() if open_frames is None else GateConfig(open_frames=open_frames)
 
 
 def _print_memory(memory: Memory, output: Path) -> None:
@@ -364,20 +376,20 @@ def evaluate(  # noqa: PLR0917 - typer maps every flag to an argument
         ),
     ] = "memory",
     gate_open_frames: Annotated[
-        int,
+        int | None,
         typer.Option(
             help="The gate of a memory taught here from a drive log opens within N taught "
-            "frames of a section's end (a memory file keeps its own).",
+            f"frames of a section's end {GATE_OPEN_HELP}; a memory file keeps its own.",
             min=0,
+            show_default=False,
         ),
-    ] = GATE_OPEN_FRAMES,
+    ] = None,
     label: LabelConfig | None = None,
     quiet: Quiet = False,
 ) -> None:
     from drivelog.errors import EvalError
     from drivelog.evaluate.metric import MetricConfig
     from drivelog.evaluate.one_shot import EvalConfig
-    from drivelog.evaluate.progress_gate import GateConfig
     from drivelog.evaluate.table import EvalPair, EvalRequest, read_pairs_file, run_evaluation
 
     from ..progress import RichProgress, stdout
@@ -404,7 +416,7 @@ def evaluate(  # noqa: PLR0917 - typer maps every flag to an argument
         config=EvalConfig(
             metric=metric,
             gate=gate,  # type: ignore[arg-type]
-            teach_gate=GateConfig(open_frames=gate_open_frames),
+            teach_gate=_teach_gate(gate_open_frames),
         ),
         label=label,
     )

@@ -42,6 +42,7 @@ from drivelog.evaluate.metric import MetricConfig, OneShotReport, score_one_shot
 from drivelog.evaluate.progress_gate import (
     GateConfig,
     ProgressTracker,
+    TeachGate,
     distances,
     gate_for,
     gate_probabilities,
@@ -76,7 +77,7 @@ class EvalConfig:
     embed_batch: int = 256  # frames per `WindowScorer.embed` call
     score_batch: int = 512  # windows per `WindowScorer.score` call
     gate: GateMode = "memory"  # the memory's progress gate, "off", or "both" (also ungated)
-    teach_gate: GateConfig | None = field(default_factory=GateConfig)
+    teach_gate: GateConfig | TeachGate | None = field(default_factory=TeachGate)
     """The gate of a memory taught here from a drive log (None: none; a memory file keeps its
     own)."""
 

@@ -41,16 +41,10 @@ PROGRESS_FEATURES: Final = "seqslam-grey-32x16-patch8"  # what `progress_feature
 class GateConfig:
     """The progress gate's parameters (stored in the memory; the defaults are the recipe's)."""
 
-    open_frames: int = 20
-    """The gate opens when the aligned position is within this many taught frames of the end: the
-    section end (15 frames, docs/spec.md §8) and the 5 frames a trigger takes, so the earliest
-    switch falls where the metric's end window starts, with the alignment's error on either side.
-    Measured with `bench/oneshot_laps.py --quick --unseen 4` (one MCN trained on the simulator
-    only; MCN + gate, pairs passing) at 15 / 20 / 25 / 30 frames: held-out laps 12 of 12 at each
-    (mean 0.935 / 0.944 / 0.944 / 0.945); 4 never-trained courses 21 / 22 / 23 / 19 of 24 (mean
-    0.81 / 0.86 / 0.84 / 0.69); real passes of hzy/mycar/data_3 52 / 52 / 49 / 49 of 56 (mean
-    0.88 / 0.93 / 0.89 / 0.89); real passes of mycar/data_2, never trained, 27 / 29 / 27 / 19 of
-    56 (mean 0.45 / 0.45 / 0.45 / 0.29). An earlier measurement had 40 below 30."""
+    open_frames: int = 30
+    """The gate opens when the aligned position is within this many taught frames of the end. A
+    memory taught with the default (`TeachGate`) holds one second of its teach drive here: 30
+    frames at 30 fps, 20 at 20 fps."""
     start_slack: int = 10
     """The alignment may begin on any of the taught section's first frames up to this one (a
     switch a little late starts the next section a little in)."""
@@ -83,6 +77,38 @@ class GateConfig:
             hint="the memory was written by another drivelog version: teach it again",
         )
         return cls(**data)
+
+
+OPEN_SECONDS: Final = 1.0
+"""The default gate opens one second of the teach drive before each end (`TeachGate`).
+
+Measured with `bench/oneshot_laps.py --quick --unseen 4` (the small car: 20 fps; one MCN trained
+on the simulator only; MCN + gate, pairs passing) at 15 / 20 / 25 / 30 frames: held-out laps 12
+of 12 at each (mean 0.935 / 0.944 / 0.944 / 0.945); 4 never-trained courses 21 / 22 / 23 / 19 of
+24 (mean 0.81 / 0.86 / 0.84 / 0.69); real passes of hzy/mycar/data_3 52 / 52 / 49 / 49 of 56
+(mean 0.88 / 0.93 / 0.89 / 0.89); real passes of mycar/data_2, never trained, 27 / 29 / 27 / 19
+of 56 (mean 0.45 / 0.45 / 0.45 / 0.29). On the demo's 30 fps lab courses 20 and 25 frames fail
+the perturbed lab-c01 (0.41) that 30 passes (0.865); an earlier measurement had 40 below 30
+there. One second is the best measured at both rates."""
+
+
+@dataclass(frozen=True, slots=True)
+class TeachGate:
+    """The default progress gate of a memory: `GateConfig` whose ``open_frames`` is ``open_s``
+    seconds of the teach drive (rounded, at least 1), fixed when the memory is taught."""
+
+    open_s: float = OPEN_SECONDS
+
+    def resolve(self, fps: float) -> GateConfig:
+        return GateConfig(open_frames=max(1, round(self.open_s * fps)))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"open_s": self.open_s}
+
+
+def resolve_gate(gate: GateConfig | TeachGate | None, fps: float) -> GateConfig | None:
+    """The gate a memory taught from a drive of ``fps`` frames a second stores."""
+    return gate.resolve(fps) if isinstance(gate, TeachGate) else gate
 
 
 def memory_gate(memory: Memory) -> GateConfig | None:

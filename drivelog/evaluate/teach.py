@@ -34,7 +34,13 @@ from drivelog.contracts.shards import (
     WINDOW_FRAMES,
 )
 from drivelog.errors import EvalError
-from drivelog.evaluate.progress_gate import PROGRESS_FEATURES, GateConfig, progress_features
+from drivelog.evaluate.progress_gate import (
+    PROGRESS_FEATURES,
+    GateConfig,
+    TeachGate,
+    progress_features,
+    resolve_gate,
+)
 from drivelog.evaluate.sections import (
     LabelConfigLike,
     SectionsLike,
@@ -141,7 +147,7 @@ def build_memory(
     window: int = WINDOW_FRAMES,
     channels: int | None = None,
     channels_of: str = "the model",
-    gate: GateConfig | None = GateConfig(),  # noqa: B008 - frozen, so one shared default is fine
+    gate: GateConfig | TeachGate | None = TeachGate(),  # noqa: B008 - frozen, one shared default
     scorer: WindowScorer | None = None,
     progress: Progress = NULL_PROGRESS,
 ) -> Memory:
@@ -150,10 +156,10 @@ def build_memory(
     ``label_config``: a `SectionSource` (a dataset's sections, else a rule), a label config
     (or its dict), or None (the paper's rule). ``channels``: the channel count the model takes
     (``channels_of`` names it); a drive with another count is refused before any decoding.
-    ``gate``: the progress gate's config stored in the memory (None: no gate; the track of
-    progress features is stored either way). ``scorer``: a detector to judge, per section,
-    whether its end is distinctive from the teach drive alone (`distinctiveness`, stored in
-    ``meta["distinctiveness"]``).
+    ``gate``: the progress gate's config stored in the memory (`TeachGate`, the default: one
+    second of this drive; None: no gate; the track of progress features is stored either way).
+    ``scorer``: a detector to judge, per section, whether its end is distinctive from the teach
+    drive alone (`distinctiveness`, stored in ``meta["distinctiveness"]``).
     """
     drive_log = Path(drive_log)
     check_drive_channels(drive_log, channels, channels_of)
@@ -164,6 +170,7 @@ def build_memory(
         raise error
     with DriveLogReader(drive_log) as reader:
         meta = reader.meta
+    gate = resolve_gate(gate, meta.fps)
     first, last = sections[0].start, sections[-1].stop
     with progress.task(f"teach {drive_log.name}", total=2) as task:
         taught = read_model_frames(drive_log, height=height, width=width, start=first, stop=last)
@@ -283,7 +290,7 @@ def teach_memory(
     width: int = DEFAULT_WIDTH,
     channels: int | None = None,
     channels_of: str = "the model",
-    gate: GateConfig | None = GateConfig(),  # noqa: B008 - frozen, so one shared default is fine
+    gate: GateConfig | TeachGate | None = TeachGate(),  # noqa: B008 - frozen, one shared default
     scorer: WindowScorer | None = None,
     progress: Progress = NULL_PROGRESS,
 ) -> Memory:

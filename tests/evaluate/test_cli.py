@@ -41,11 +41,16 @@ def test_cli_metric_defaults_are_the_metrics() -> None:
     assert {k: defaults[k] for k in METRIC_DEFAULTS} == METRIC_DEFAULTS
 
 
-def test_cli_gate_default_is_the_gates() -> None:
-    from cli.commands.evaluate import GATE_OPEN_FRAMES
-    from drivelog.evaluate.progress_gate import GateConfig
+def test_cli_gate_default_is_one_second_of_the_teach_drive() -> None:
+    from cli.commands.evaluate import GATE_OPEN_HELP, _teach_gate
+    from drivelog.evaluate.progress_gate import OPEN_SECONDS, GateConfig, TeachGate
 
-    assert GateConfig().open_frames == GATE_OPEN_FRAMES
+    assert _teach_gate(None) == TeachGate()
+    assert _teach_gate(12) == GateConfig(open_frames=12)
+    assert TeachGate().resolve(30.0).open_frames == 30
+    assert TeachGate().resolve(19.99995).open_frames == 20  # a Donkey tub's 20 fps
+    assert f"{OPEN_SECONDS:g}" == "1"
+    assert "one second" in GATE_OPEN_HELP
 
 
 def test_teach_writes_the_memory_and_lists_it(runs: tuple[Path, Path], tmp_path: Path) -> None:
@@ -64,7 +69,9 @@ def test_teach_reports_each_ends_distinctiveness_and_the_gate(
     args = ["teach", str(runs[0]), "-o", str(out), "--model", str(seqslam_json), "-q"]
     result = runner.invoke(app, args)
     assert result.exit_code == 0, result.output
-    assert "progress gate: opens 20 taught frames before each section's end" in result.output
+    assert (
+        "progress gate: opens 30 taught frames before each section's end" in result.output
+    )  # 1 s at 30 fps
     assert "distinctiveness by seqslam" in result.output
     memory = read_memory(out)
     report = memory.meta["distinctiveness"]
@@ -72,7 +79,7 @@ def test_teach_reports_each_ends_distinctiveness_and_the_gate(
     assert len(report["sections"]) == 3
     assert all(isinstance(row["distinct"], bool) for row in report["sections"])
     assert memory.gate is not None
-    assert memory.gate["open_frames"] == 20
+    assert memory.gate["open_frames"] == 30
     plain = tmp_path / "plain.npz"
     result = runner.invoke(app, ["teach", str(runs[0]), "-o", str(plain), "--no-gate", "-q"])
     assert result.exit_code == 0, result.output

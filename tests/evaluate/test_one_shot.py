@@ -126,7 +126,7 @@ def test_constant_one_passes_open_loop_but_switches_early_in_the_loop(
     # Closed loop: entry 0 triggers at 13 (9..13), entry 1 at 18 (14..18), entry 2 at 23:
     #  s0's B starts at 0, so 13 is on time; s1's B starts at 30 and s2's at 56: early, early.
     teach, repeat = course
-    result = evaluate_one_shot(ConstantScorer(1.0), teach, repeat, config=EvalConfig(gate="off"))
+    result = evaluate_one_shot(ConstantScorer(1.0), teach, repeat)
     assert result.score == 1.0
     assert [s.switch_frame for s in result.closed_loop.switches] == [13, 18, 23]
     assert [s.timing for s in result.closed_loop.switches] == [
@@ -135,13 +135,6 @@ def test_constant_one_passes_open_loop_but_switches_early_in_the_loop(
         SwitchTiming.EARLY,
     ]
     assert not result.closed_loop.completed
-    # With the default progress gate (open 20 taught frames before each end) the alignment of
-    # this exact repeat places every switch: 13, then 38 and 69, the 5th open frame of each
-    # section, all on time. On a repeat of the taught path the gate alone can carry a detector
-    # that says "end" everywhere; bench/oneshot_laps.py measures the naive classifier with it.
-    gated = evaluate_one_shot(ConstantScorer(1.0), teach, repeat)
-    assert [s.switch_frame for s in gated.closed_loop.switches] == [13, 38, 69]
-    assert {s.timing for s in gated.closed_loop.switches} == {SwitchTiming.ON_TIME}
 
 
 def test_constant_zero_scores_zero_and_never_switches(course: tuple[Path, Path]) -> None:
@@ -204,12 +197,11 @@ def test_the_progress_gate_shuts_p_until_open_frames_before_the_end(
     assert [s.switch_frame for s in result.ungated.closed_loop.switches] == [13, 18]
     off = evaluate_one_shot(ConstantScorer(0.9), path, path, config=EvalConfig(gate="off"))
     np.testing.assert_array_equal(result.ungated.predictions, off.predictions)
-    # the default gate opens 20 taught frames before the end (the section end and a trigger's
-    # 5 frames): s0's body frames 9..29 and its buffer up to frame 38 say "not yet"; from 39 on
-    # p is positive, so a trigger completes at 43, within the buffer before the end (45..59)
+    # the default gate opens 30 taught frames before the end (the metric's end and buffer):
+    # s0's body frames 9..28 all say "not yet", only frame 29 (weight 0) and E are positive
     default = evaluate_one_shot(ConstantScorer(0.9), path, path)
-    assert (default.predictions[9:39] == 0.0).all()
-    np.testing.assert_allclose(default.predictions[39:60], 0.9)
+    assert (default.predictions[9:29] == 0.0).all()
+    assert default.predictions[29] == pytest.approx(0.9)
     assert default.report.sections[0].body_accuracy == pytest.approx(1.0)
 
 

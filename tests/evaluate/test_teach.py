@@ -170,3 +170,18 @@ def test_teach_with_a_detector_stores_the_report(teach_run: Path) -> None:
     assert report["detector"] == "end-of"
     assert len(report["sections"]) == len(memory)
     assert set(report["sections"][0]) >= {"max_other", "fires_elsewhere", "distinct"}
+
+
+def test_the_default_gate_opens_one_second_of_the_teach_drive(
+    drive_log_factory: Callable[..., Path],
+) -> None:
+    """30 frames at 30 fps (the paper's camera), 20 at a Donkey car's 20 fps: the gate is a time
+    before the end, fixed in the memory when it is taught; an explicit one is kept."""
+    steering = steering_profile([("straight", 60), ("left", 40)])
+    for fps, frames in ((30.0, 30), (20.0, 20), (15.0, 15)):
+        path = drive_log_factory(steering_norm=steering, width=84, height=47, fps=fps)
+        assert build_memory(path).gate == {**GateConfig().to_dict(), "open_frames": frames}
+    kept = build_memory(path, gate=GateConfig(open_frames=12))
+    assert kept.gate is not None
+    assert kept.gate["open_frames"] == 12
+    assert build_memory(path, gate=None).gate is None
