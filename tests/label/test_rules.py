@@ -136,16 +136,21 @@ def test_cli_rule_and_course_rule(two_courses: Path, tmp_path: Path) -> None:
     assert (tmp_path / "h.png").read_bytes()[:4] == b"\x89PNG"
 
 
-def test_no_majority_marks_no_run_ok_and_says_what_to_try(tmp_path: Path) -> None:
-    for k, profile in enumerate((COURSE, NOISY)):
+def _course_c(folder: Path, profiles: tuple[list[tuple[str, int]], ...]) -> None:
+    """Runs r0, r1, ... of course ``c``, one a steering profile."""
+    for k, profile in enumerate(profiles):
         make_drive_log(
-            path=tmp_path / "drives" / f"c-r{k}.mcap",
+            path=folder / f"c-r{k}.mcap",
             steering_norm=steering_profile(profile),
             course_id="c",
             run_id=f"r{k}",
             width=84,
             height=47,
         )
+
+
+def test_no_majority_marks_no_run_ok_and_says_what_to_try(tmp_path: Path) -> None:
+    _course_c(tmp_path / "drives", (COURSE, NOISY))
     result = label_drives([tmp_path / "drives"], tmp_path / "ds", LabelConfig())
     assert result.no_majority == ("c",)
     assert {r.status for r in result.runs} == {RunStatus.INCONSISTENT}
@@ -186,15 +191,7 @@ def test_majority_means_more_than_half() -> None:
 def test_course_sequence_says_which_route_a_course_is(tmp_path: Path) -> None:
     """A recording whose runs take two routes, neither a majority: --course-sequence names the
     route, so its runs are ok and the other route's are inconsistent (and stored with why)."""
-    for k, profile in enumerate((COURSE, NOISY, COURSE, NOISY)):
-        make_drive_log(
-            path=tmp_path / "drives" / f"c-r{k}.mcap",
-            steering_norm=steering_profile(profile),
-            course_id="c",
-            run_id=f"r{k}",
-            width=84,
-            height=47,
-        )
+    _course_c(tmp_path / "drives", (COURSE, NOISY, COURSE, NOISY))
     plain = label_drives([tmp_path / "drives"], tmp_path / "d0", LabelConfig())
     assert plain.no_majority == ("c",)
     [hint] = [w for w in plain.warnings if "no majority" in w]
