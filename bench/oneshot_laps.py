@@ -44,10 +44,11 @@ Prints ONE table: per split and detector, mean, median and pairs passing (every 
 docs/spec.md §8; a pass can score under 0.5 when its sections pass with low accuracies). The same
 options and seed give the same table. The MCN's best.pt is chosen by the one-shot score on
 session r2 (``--val-pairs``; ``--no-val-oneshot``: by the pair split). The naive classifier
-trains ``--naive-steps`` (default a third of the MCN's). On the 2-core EPYC (AVX2) with nothing
-else running, ``--quick --unseen 4 --real data_3 --real-passes 10`` (126 pairs x 3 detectors x gate
-and no gate) took 265 s (train 46, eval 150); with other work running (load 8-13) a smaller
-``--quick --real`` took 31 minutes. Trim ``--courses``/``--unseen``/``--laps`` to go faster.
+trains ``--naive-steps`` (default a third of the MCN's). On the 2-core EPYC (AVX2), ``--quick
+--unseen 4 --real data_3 --real-passes 8 --real-unseen data_2 --real-unseen-sequence S,R`` (148
+pairs x 3 detectors x gate and no gate) took 290 s (train 46, eval 169); with other work running
+(load 8-13) a smaller ``--quick --real`` took 31 minutes. Trim ``--courses``/``--unseen``/
+``--laps`` to go faster.
 """
 
 from __future__ import annotations
@@ -294,8 +295,8 @@ def main() -> None:
     real_train: dict[str, list[str]] = {}  # real passes trained on (--real-train)
     real_val: dict[str, list[str]] = {}  # and the two after them, for --val-pairs
     recordings = (
-        ("real laps", args.real, "real"),
-        ("real, never trained", args.real_unseen, "real-unseen"),
+        ("real passes", args.real, "real"),
+        ("real, other course", args.real_unseen, "real-unseen"),
     )
     for name, tub, course in recordings:
         if tub is None:
@@ -308,12 +309,12 @@ def main() -> None:
     pairs: list[dict[str, str]] = []
     for split, (folder, labelled) in splits.items():
         label_args = ["--check-ends"] if split.startswith("real") and args.real_check_ends else []
-        if split == "real, never trained" and args.real_unseen_sequence:
+        if split == "real, other course" and args.real_unseen_sequence:
             label_args += ["--course-sequence", f"real-unseen={args.real_unseen_sequence}"]
         run(["label", str(folder), "-o", str(labelled), "--rule", "heading", "-q", *label_args],
             log)  # fmt: skip
         laps = ok_laps(labelled)
-        if split == "real laps":  # a long recording: its first --real-passes ok passes are
+        if split == "real passes":  # a long recording: its first --real-passes ok passes are
             # tested, the next --real-train trained on and the two after those validate
             rest = {c: r[args.real_passes :] for c, r in laps.items()}
             real_train = {c: r[: args.real_train] for c, r in rest.items() if args.real_train}
@@ -326,7 +327,7 @@ def main() -> None:
     ds = work / "dataset"
     trained = [str(train_dir)]
     if real_train:
-        real_folder = splits["real laps"][0]
+        real_folder = splits["real passes"][0]
         trained.append(str(link_runs(real_folder, work / "train-real", real_train)))
     run(["label", *trained, "-o", str(ds), "--rule", "heading", "-q"], log)
     run(["pairs", "build", str(ds), "-q", *shlex.split(args.pairs_args)], log)
@@ -339,7 +340,7 @@ def main() -> None:
         val_pairs = ordered_pairs(val_dir, val_laps, "val")
         if real_train:  # a trained real course validates on two of its passes trained on not
             real_val = {c: r for c, r in real_val.items() if len(r) == 2}
-            val_pairs += ordered_pairs(splits["real laps"][0], real_val, "val")
+            val_pairs += ordered_pairs(splits["real passes"][0], real_val, "val")
         write_pairs(work / "val-pairs.toml", val_pairs)
         every = max(1, steps // 6)
         members += ["--val-pairs", str(work / "val-pairs.toml"), "--val-every-steps", str(every)]
@@ -373,8 +374,8 @@ def main() -> None:
         f"trained: {courses} office courses x {n_laps} laps (session r0), {steps} steps"
         f"{', best.pt by one-shot score on session r2' if args.val_oneshot else ''}; "
         f"held out: session r1 of those courses; unseen: {unseen} lab courses"
-        + (f"; real: {args.real_train} passes trained on, the next two validate"
-           if real_train else "")
+        + (f"; real passes: {args.real_train} trained on, the next two validate"
+           if real_train else "; real passes: never trained on" if args.real else "")
     )  # fmt: skip
     print()
     print(table(results, split_of, list(splits), detectors))
