@@ -46,7 +46,7 @@ options and seed give the same table. The MCN's best.pt is chosen by the one-sho
 session r2 (``--val-pairs``; ``--no-val-oneshot``: by the pair split). The naive classifier
 trains ``--naive-steps`` (default a third of the MCN's). On the 2-core EPYC (AVX2), ``--quick
 --unseen 4 --real data_3 --real-passes 8 --real-unseen data_2 --real-unseen-sequence S,R`` (148
-pairs x 3 detectors x gate and no gate) took 290 s (train 46, eval 169); with other work running
+pairs x 3 detectors x gate and no gate) took 265 s (train 46, eval 145); with other work running
 (load 8-13) a smaller ``--quick --real`` took 31 minutes. Trim ``--courses``/``--unseen``/
 ``--laps`` to go faster.
 """
