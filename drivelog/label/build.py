@@ -485,7 +485,7 @@ def _check_ends(job: _Labelling, progress: Progress) -> None:
     """``check_ends``: the ok runs of each course (three or more) whose section ends lie
     elsewhere than the others' become ``inconsistent`` (`drivelog.label.end_check`)."""
     from drivelog.io.drive_log import read_model_frames
-    from drivelog.label.end_check import MIN_RUNS, EndWindow, course_offsets, normalised
+    from drivelog.label.end_check import MIN_RUNS, course_offsets, normalised
 
     checked = {
         c: [r for r in rs if r.status is RunStatus.OK]
@@ -498,13 +498,13 @@ def _check_ends(job: _Labelling, progress: Progress) -> None:
         for course_id, ok in checked.items():
             config = job.configs[course_id]
             search, n_sections = 3 * config.end_frames, len(ok[0].sections)
-            windows: list[list[EndWindow]] = [[] for _ in range(n_sections)]
+            size = {"height": config.refine_height, "width": config.refine_width}
+            windows: list[list[EndClip]] = [[] for _ in range(n_sections)]
             for run in ok:
-                size = {"height": config.refine_height, "width": config.refine_width}
                 frames = normalised(read_model_frames(run.path, **size))
                 for j, section in enumerate(run.sections):
                     low = section.start + config.end_frames
-                    windows[j].append(EndWindow(frames, 0, section.stop, low))
+                    windows[j].append(EndClip(frames, 0, section.stop, low, len(frames)))
                 task.advance()
             flagged: dict[str, EndElsewhere] = {}
             seen = job.end_offsets.setdefault(course_id, {r.meta.run_id: [] for r in ok})

@@ -14,7 +14,7 @@ unit deviation (light changes little). For a run r and another run s of the cour
 
 - where s sees r's window: the end in s, within ``search`` frames of s's own end and inside s's
   section, whose window best matches r's (least mean absolute difference), as an offset from
-  s's end (`best_match`);
+  s's end (`drivelog.label.refine.best_match`, the search ``--refine-ends`` uses);
 - and where r sees s's window, the other way round.
 
 r's offset at the end is one of the two medians over the other runs (the second negated): the
@@ -27,7 +27,8 @@ any end is ``inconsistent``. A course needs three ok runs (with two, neither can
 one). Starts are not checked: on the simulator's laps, cut where a lap crosses the start line,
 the first frames match as loosely as -18..+11.
 
-Pure over arrays: the frames of each run (`EndWindow`).
+Pure over arrays: the frames of each run, as `drivelog.label.refine.EndClip` (``low``: the
+earliest end a match may take, the section's start + ``end_frames``).
 """
 
 from __future__ import annotations
@@ -37,8 +38,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from drivelog.label.refine import best_match
+
 if TYPE_CHECKING:
     from collections.abc import Sequence
+
+    from drivelog.label.refine import EndClip
 
 MIN_RUNS = 3  # a course needs this many ok runs for a majority to say which ends are elsewhere
 
@@ -53,52 +58,7 @@ def normalised(frames: np.ndarray) -> np.ndarray:
     return out
 
 
-@dataclass(frozen=True, slots=True)
-class EndWindow:
-    """Normalised frames ``[origin, origin + len(features))`` of one run around one boundary."""
-
-    features: np.ndarray  # float32 [N, D] (`normalised`)
-    origin: int
-    end: int  # the boundary: one past the section's last frame
-    low: int  # the earliest end a match may take (section start + end_frames)
-
-    def window(self, end: int, end_frames: int) -> np.ndarray | None:
-        """The ``end_frames`` features before ``end`` (None: not inside the clip)."""
-        first = end - end_frames - self.origin
-        if first < 0 or first + end_frames > len(self.features):
-            return None
-        return self.features[first : first + end_frames]
-
-
-def best_match(
-    r: EndWindow, s: EndWindow, *, end_frames: int, search: int
-) -> tuple[int, float] | None:
-    """Where ``s``'s frames best match ``r``'s window: (the anchor's offset from ``s.end`` within
-    ``+-search``, the mean absolute difference there). Ties go to the smallest shift. None when
-    neither window fits in its run."""
-    target = r.window(r.end, end_frames)
-    if target is None:
-        return None
-    best: tuple[int, float] | None = None
-    for shift in sorted(range(-search, search + 1), key=abs):
-        if s.end + shift < s.low:
-            continue
-        candidate = s.window(s.end + shift, end_frames)
-        if candidate is None:
-            continue
-        distance = float(np.abs(candidate - target).mean())
-        if best is None or distance < best[1]:
-            best = (shift, distance)
-    return best
-
-
-def end_offset(r: EndWindow, s: EndWindow, *, end_frames: int, search: int) -> int | None:
-    """`best_match`'s offset alone."""
-    match = best_match(r, s, end_frames=end_frames, search=search)
-    return None if match is None else match[0]
-
-
-def course_offsets(windows: Sequence[EndWindow], *, end_frames: int, search: int) -> list[int]:
+def course_offsets(windows: Sequence[EndClip], *, end_frames: int, search: int) -> list[int]:
     """Every run's offset at one boundary, in frames (negative: before the others'), rounded.
 
     Two medians over the other runs: where they see its window (`best_match` of it in each) and,
@@ -109,11 +69,19 @@ def course_offsets(windows: Sequence[EndWindow], *, end_frames: int, search: int
     def median(values: list[float]) -> float:
         return float(np.median(values)) if values else float("inf")
 
+    # seen_in[s][r]: where run s sees run r's window, each ordered pair searched once
+    seen_in = [
+        [
+            None if s is r else best_match(s, r, end_frames=end_frames, search=search, low=s.low)
+            for r in windows
+        ]
+        for s in windows
+    ]
     out = []
-    for i, r in enumerate(windows):
-        others = [s for k, s in enumerate(windows) if k != i]
-        seen = [m for s in others if (m := best_match(r, s, end_frames=end_frames, search=search))]
-        sees = [m for s in others if (m := best_match(s, r, end_frames=end_frames, search=search))]
+    for i in range(len(windows)):
+        others = [k for k in range(len(windows)) if k != i]
+        seen = [m for k in others if (m := seen_in[k][i]) is not None]
+        sees = [m for k in others if (m := seen_in[i][k]) is not None]
         if not seen and not sees:
             out.append(0)
             continue

@@ -54,17 +54,28 @@ def window_distance(a: EndClip, a_end: int, b: EndClip, b_end: int, end_frames: 
     return float(np.abs(diff).mean())
 
 
-def best_offset(a: EndClip, b: EndClip, *, end_frames: int, search: int) -> int:
-    """The shift of ``a``'s end (within ``+-search``) whose window best matches ``b``'s end.
+def best_match(
+    a: EndClip, b: EndClip, *, end_frames: int, search: int, low: int | None = None
+) -> tuple[int, float] | None:
+    """The shift of ``a``'s end (within ``+-search``, the end not before ``low``) whose window
+    best matches ``b``'s end, and the mean absolute difference there.
 
-    Ties go to the smallest shift; 0 when no shifted window fits in ``a``'s clip.
+    Ties go to the smallest shift; None when no shifted window fits in ``a``'s clip.
     """
-    best, best_distance = 0, float("inf")
+    best: tuple[int, float] | None = None
     for shift in sorted(range(-search, search + 1), key=abs):
+        if low is not None and a.end + shift < low:
+            continue
         distance = window_distance(a, a.end + shift, b, b.end, end_frames)
-        if distance < best_distance:
-            best, best_distance = shift, distance
+        if distance < (float("inf") if best is None else best[1]):
+            best = (shift, distance)
     return best
+
+
+def best_offset(a: EndClip, b: EndClip, *, end_frames: int, search: int) -> int:
+    """`best_match`'s shift (0 when no shifted window fits in ``a``'s clip)."""
+    match = best_match(a, b, end_frames=end_frames, search=search)
+    return 0 if match is None else match[0]
 
 
 @dataclass(frozen=True, slots=True)

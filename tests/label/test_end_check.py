@@ -16,7 +16,8 @@ from cli.app import app
 from drivelog.contracts.dataset import RunStatus
 from drivelog.io.dataset import read_dataset
 from drivelog.label import LabelConfig, label_drives
-from drivelog.label.end_check import EndWindow, course_offsets, end_offset, normalised
+from drivelog.label.end_check import course_offsets, normalised
+from drivelog.label.refine import EndClip, best_match
 
 TUB = Path(__file__).resolve().parents[1] / "fixtures" / "real" / "donkey-room-4passes"
 runner = CliRunner()
@@ -38,21 +39,33 @@ def test_normalised_ignores_brightness_and_contrast() -> None:
     assert normalised(frames).shape == (10, 32)
 
 
+def _run(frames: np.ndarray) -> EndClip:
+    """One run's end at its last frame, a match allowed from its 15th frame on."""
+    features = normalised(frames)
+    return EndClip(features, 0, len(features), 15, len(features))
+
+
+def _shift(a: EndClip, b: EndClip) -> int | None:
+    """Where ``a`` sees ``b``'s end window, from ``a``'s own end."""
+    match = best_match(a, b, end_frames=15, search=45, low=a.low)
+    return None if match is None else match[0]
+
+
 def test_end_offset_finds_where_another_run_sees_the_end() -> None:
-    full = EndWindow(normalised(_place_frames(100, 1)), 0, 100, 15)
-    short = EndWindow(normalised(_place_frames(74, 2)), 0, 74, 15)  # stopped 26 places early
-    assert end_offset(short, full, end_frames=15, search=45) == -26
+    full = _run(_place_frames(100, 1))
+    short = _run(_place_frames(74, 2))  # stopped 26 places early
+    assert _shift(full, short) == -26
     # a run that began 4 places on: the full run's end is 4 frames before its own
-    late = EndWindow(normalised(_place_frames(100, 3, first_place=4)), 0, 100, 15)
-    assert end_offset(full, late, end_frames=15, search=45) == -4
+    late = _run(_place_frames(100, 3, first_place=4))
+    assert _shift(late, full) == -4
 
 
 def test_course_offsets_single_out_the_odd_run() -> None:
-    windows = [EndWindow(normalised(_place_frames(100, k)), 0, 100, 15) for k in range(3)]
-    short = EndWindow(normalised(_place_frames(70, 9)), 0, 70, 15)  # stops 30 places short
+    windows = [_run(_place_frames(100, k)) for k in range(3)]
+    short = _run(_place_frames(70, 9))  # stops 30 places short
     assert course_offsets([*windows, short], end_frames=15, search=45) == [0, 0, 0, -30]
     # one that goes on 25 places further: the others' end lies in its frames, 25 before its own
-    longer = EndWindow(normalised(_place_frames(125, 8)), 0, 125, 15)
+    longer = _run(_place_frames(125, 8))
     assert course_offsets([*windows, longer], end_frames=15, search=45) == [0, 0, 0, 25]
 
 
