@@ -158,13 +158,11 @@ def simulate_laps(  # noqa: PLR0917 - one call per split
 
 def split_by_run(laps: Path, dest: Path, run_prefix: str) -> Path:
     """A folder of links to the laps of ``laps`` whose run id starts with ``run_prefix``."""
+    runs: dict[str, list[str]] = {}
     for lap in sorted(laps.glob("*/*.mcap")):
         if lap.stem.startswith(run_prefix + "-"):
-            target = dest / lap.parent.name / lap.name
-            target.parent.mkdir(parents=True, exist_ok=True)
-            if not target.exists():
-                target.symlink_to(lap.resolve())
-    return dest
+            runs.setdefault(lap.parent.name, []).append(lap.stem)
+    return link_runs(laps, dest, runs)
 
 
 def link_runs(folder: Path, dest: Path, runs: dict[str, list[str]]) -> Path:

@@ -134,8 +134,8 @@ def train_mcn(
     if model_config.head == "classifier":
         classes = _dataset_classes(Path(dataset_root))
     world = world_from_env()
-    held_out: list[EvalPair] = []
-    if config.val_pairs is None and config.val_held_out_runs:
+    held_out: list[EvalPair] = []  # rank 0 alone validates
+    if config.val_pairs is None and config.val_held_out_runs and world.main:
         from drivelog.train.oneshot_val import held_out_run_pairs
 
         held_out = held_out_run_pairs(Path(dataset_root))
